@@ -1,0 +1,76 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from tracker.cli import main
+
+
+def run(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code, out, err
+
+
+@pytest.fixture(scope="module")
+def report_json():
+    # one full run on the shipped defaults, through the installed console script
+    done = subprocess.run([sys.executable, "-m", "tracker", "tolerances", "--json"], capture_output=True, text=True,
+                          check=True)
+    return json.loads(done.stdout)
+
+
+def test_json_contract(report_json):
+    legs = report_json["legs"]
+    assert [leg["leg"] for leg in legs] == [1, 2, 3, 4, 5, 6]
+    for leg in legs:
+        for key in ("paper_min_cm", "paper_min_alpha_rad", "paper_min_beta_rad", "paper_table2_cm", "worst_max_mm",
+                    "rss_max_mm"):
+            assert isinstance(leg[key], float)
+        assert leg["rss_max_mm"] < leg["worst_max_mm"]
+        assert 0.0 <= leg["paper_min_beta_rad"] <= 0.6981317007977318 + 1e-12
+    assert [leg["paper_table2_cm"] for leg in legs] == pytest.approx([0.1416, 0.1977, 0.1217, 0.1794, 0.0186, 0.1982])
+    pointing = report_json["pointing"]
+    assert [p["actuator_tolerance_mm"] for p in pointing] == pytest.approx([0.15, 0.10])
+    for p in pointing:
+        for key in ("fraction_within_budget", "fraction_within_budget_with_geometry", "worst_pointing_mrad",
+                    "worst_alpha_rad", "worst_beta_rad"):
+            assert isinstance(p[key], float)
+        assert 0.0 <= p["fraction_within_budget_with_geometry"] <= p["fraction_within_budget"] <= 1.0
+    assert pointing[0]["security_factor_table2"] == pytest.approx(0.1935, abs=1e-4)
+    assert pointing[1]["security_factor_table2"] == pytest.approx(0.4624, abs=1e-4)
+    assert report_json["orientation"] == "tilt"
+    assert report_json["orientation_budget_mrad"] == pytest.approx(3.5449124284, abs=1e-9)
+
+
+def test_text_table_and_plot(capsys, tmp_path):
+    png = tmp_path / "fig7.png"
+    code, out, err = run(capsys, "tolerances", "--grid", "72,15", "--plot", str(png), "--orientation", "paper")
+    assert code == 0
+    assert "Table 2" in out and "convention: paper" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob(".*partial"))
+
+
+def test_position_and_search(capsys):
+    code, out, _ = run(capsys, "tolerances", "--grid", "36,7", "--position", "0.01,0,0.46", "--search",
+                       "--x-range=-0.01,0.01", "--y-range", "0,0", "--z-range", "0.45,0.47", "--json")
+    doc = json.loads(out)
+    assert code == 0
+    assert doc["position_m"] == [0.01, 0.0, 0.46]
+    assert len(doc["search"]) == 6
+    assert all(0.45 <= s["worst_max_at"]["z_m"] <= 0.47 for s in doc["search"])
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--position", "0,0"], "--position: expected 3 comma-separated numbers"),
+    (["--actuator-tolerance-mm", "-1"], "--actuator-tolerance-mm: must be > 0"),
+    (["--config", "/nonexistent.toml"], "/nonexistent.toml: cannot read config"),
+])
+def test_user_errors_are_one_line_and_exit_2(capsys, args, message):
+    code, out, err = run(capsys, "tolerances", "--grid", "12,5", *args)
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err

@@ -1,0 +1,215 @@
+"""Error transmission, paper Section 2.2, eqs. (15)-(18), and the leg-length error envelopes.
+
+Three numbers per leg and per pose, all in metres (ERRATA 8):
+
+- ``worst``: the first-order worst case ``sum_j |dc_i/dp_j| dp_j`` over the independent parameters
+  ``p = (x, y, z, R_B, R_p, theta_i, eta_i, alpha, beta)``: a bound, to first order, on the leg-length
+  error when every parameter is anywhere within its tolerance. The default envelope.
+- ``rss``: the root-sum-square ``sqrt(sum_j (dc_i/dp_j dp_j)^2)`` of the same terms.
+- ``paper``: the paper's own number read literally (Figure 7, "taking the modules of each term in
+  (15)"): ``dF_i = M_i dE_i`` with every error magnitude positive, each ``dq_jk`` obtained from
+  ``dalpha, dbeta`` through the derivatives of Q, and ``dc_i = (|U dU| + |V dV| + |W dW|) / c_i``.
+  It is neither a bound nor an estimate of the leg error; it is kept to compare with Table 2.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .constants import PAPER_DIVERGENCE_RAD
+from .errors import ConfigError
+from .kinematics import PlatformGeometry
+from .orientation import Orientation, rotation_derivatives, rotation_matrix
+
+#: Names of the independent parameters, in the order of the last axis of :func:`sensitivities`.
+PARAMETERS = ("x", "y", "z", "R_B", "R_p", "theta", "eta", "alpha", "beta")
+#: Names of the thirteen error elements of eq. (17), in order.
+ELEMENTS = ("x", "y", "z", "R_B", "R_p", "theta", "eta", "q11", "q12", "q21", "q22", "q31", "q32")
+
+
+def orientation_accuracy_rad(divergence_rad=PAPER_DIVERGENCE_RAD, beta_rad=None):
+    """Return the orientation accuracy d_alpha = d_beta of eqs. (21)-(23), in radians.
+
+    Without ``beta_rad``: eq. (23) as the paper uses it (ERRATA 3),
+    ``sqrt(pi) tan(gamma / 2)``, which is eq. (21) at ``sin beta = 1``. With ``beta_rad``: eq. (21)
+    literally, ``sqrt(pi tan^2(gamma / 2) / sin beta)``, which grows as beta -> 0.
+
+    >>> round(orientation_accuracy_rad(4e-3) * 1e3, 10)
+    3.5449124284
+    """
+    half = math.tan(divergence_rad / 2.0)
+    if beta_rad is None:
+        return math.sqrt(math.pi) * half
+    return np.sqrt(math.pi * half**2 / np.sin(np.asarray(beta_rad, dtype=float)))
+
+
+def _per_leg(value, name):
+    array = np.broadcast_to(np.asarray(value, dtype=float), (6,)).copy()
+    if not np.all(np.isfinite(array)) or np.any(array < 0.0):
+        raise ConfigError(f"{name}: must be six finite values >= 0, got {value}")
+    return array
+
+
+@dataclass(frozen=True)
+class ErrorBudget:
+    """Tolerances of the error elements, SI units (m, rad).
+
+    ``theta_rad``/``eta_rad`` are per leg (6 values). ``orientation_rad`` is d_alpha = d_beta.
+    The paper's budget (Table 1 with eq. 23) is :func:`tracker.paperdata.table1_budget`.
+    """
+
+    position_m: tuple
+    base_radius_m: float
+    platform_radius_m: float
+    theta_rad: tuple
+    eta_rad: tuple
+    orientation_rad: float
+
+    def __post_init__(self):
+        if len(self.position_m) != 3 or not all(math.isfinite(v) and v >= 0 for v in self.position_m):
+            raise ConfigError(f"position_m: must be three finite values >= 0, got {self.position_m}")
+        for name in ("base_radius_m", "platform_radius_m", "orientation_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ConfigError(f"{name}: must be >= 0, got {value}")
+        _per_leg(self.theta_rad, "theta_rad")
+        _per_leg(self.eta_rad, "eta_rad")
+
+    def parameter_tolerances(self):
+        """Return dp per leg and parameter, shape ``(6, 9)``, in the order of :data:`PARAMETERS`."""
+        out = np.empty((6, 9))
+        out[:, 0:3] = self.position_m
+        out[:, 3] = self.base_radius_m
+        out[:, 4] = self.platform_radius_m
+        out[:, 5] = self.theta_rad
+        out[:, 6] = self.eta_rad
+        out[:, 7:9] = self.orientation_rad
+        return out
+
+    def geometric_tolerances(self):
+        """Return the tolerances of the geometry alone ``(R_B, R_p, theta_i, eta_i)``, ``(6, 4)``."""
+        return self.parameter_tolerances()[:, 3:7]
+
+
+def _pose_arrays(position_m, alpha_rad, beta_rad):
+    alpha = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
+    beta = np.atleast_1d(np.asarray(beta_rad, dtype=float))
+    alpha, beta = np.broadcast_arrays(alpha, beta)
+    position = np.broadcast_to(np.asarray(position_m, dtype=float), alpha.shape + (3,))
+    return position, alpha, beta
+
+
+def sensitivities(position_m, alpha_rad, beta_rad, convention, geometry=PlatformGeometry()):
+    """Return ``dc_i/dp_j`` for every leg and parameter, shape ``(N, 6, 9)``, and ``c`` ``(N, 6)``.
+
+    The exact first derivatives of eq. (10) with respect to the parameters of :data:`PARAMETERS`
+    (per leg ``theta_i`` and ``eta_i`` are the leg's own joint angles): with the unit leg vector
+    ``u_i = (U_i, V_i, W_i) / c_i`` of eqs. (12)-(14),
+    ``dc/dr = u``, ``dc/dR_B = -u . (cos th, sin th, 0)``, ``dc/dR_p = u . Q (cos eta, sin eta, 0)``,
+    ``dc/dth = R_B u . (sin th, -cos th, 0)`` (ERRATA 2), ``dc/deta = R_p u . Q (-sin eta, cos eta, 0)``,
+    ``dc/dalpha = u . (dQ/dalpha) p'``, ``dc/dbeta = u . (dQ/dbeta) p'``.
+    Units: m per m, m per rad.
+    """
+    position, alpha, beta = _pose_arrays(position_m, alpha_rad, beta_rad)
+    q = rotation_matrix(alpha, beta, convention)
+    dq_alpha, dq_beta = rotation_derivatives(alpha, beta, convention)
+    theta, eta = geometry.theta_rad, geometry.eta_rad
+    r_b, r_p = geometry.base_radius_m, geometry.platform_radius_m
+    radial_p = np.stack([np.cos(eta), np.sin(eta), np.zeros(6)], -1)
+    tangent_p = np.stack([-np.sin(eta), np.cos(eta), np.zeros(6)], -1)
+    radial_b = np.stack([np.cos(theta), np.sin(theta), np.zeros(6)], -1)
+    tangent_b = np.stack([-np.sin(theta), np.cos(theta), np.zeros(6)], -1)
+
+    def turn(matrix, vectors):
+        return np.einsum("njk,ik->nij", matrix, vectors)
+
+    legs = position[:, None, :] + r_p * turn(q, radial_p) - r_b * radial_b
+    c = np.sqrt(np.einsum("nij,nij->ni", legs, legs))
+    u = legs / c[..., None]
+    out = np.empty(c.shape + (9,))
+    out[..., 0:3] = u
+    out[..., 3] = -np.einsum("nij,ij->ni", u, radial_b)
+    out[..., 4] = np.einsum("nij,nij->ni", u, turn(q, radial_p))
+    out[..., 5] = -r_b * np.einsum("nij,ij->ni", u, tangent_b)
+    out[..., 6] = r_p * np.einsum("nij,nij->ni", u, turn(q, tangent_p))
+    out[..., 7] = r_p * np.einsum("nij,nij->ni", u, turn(dq_alpha, radial_p))
+    out[..., 8] = r_p * np.einsum("nij,nij->ni", u, turn(dq_beta, radial_p))
+    return out, c
+
+
+def envelope_worst_m(sensitivity, budget):
+    """Return the first-order worst case ``sum_j |dc_i/dp_j| dp_j``, shape ``(N, 6)``, metres."""
+    return np.einsum("nij,ij->ni", np.abs(sensitivity), budget.parameter_tolerances())
+
+
+def envelope_rss_m(sensitivity, budget):
+    """Return the root-sum-square ``sqrt(sum_j (dc_i/dp_j dp_j)^2)``, shape ``(N, 6)``, metres."""
+    return np.sqrt(np.einsum("nij->ni", (sensitivity * budget.parameter_tolerances()) ** 2))
+
+
+def envelopes_m(position_m, alpha_rad, beta_rad, convention, geometry, budget):
+    """Return ``(c, worst, rss)``, each ``(N, 6)`` in metres, for poses at ``alpha, beta``."""
+    sens, c = sensitivities(position_m, alpha_rad, beta_rad, convention, geometry)
+    return c, envelope_worst_m(sens, budget), envelope_rss_m(sens, budget)
+
+
+def transmission_matrices(rotation, geometry=PlatformGeometry()):
+    """Return the error transmission matrices M_i, eq. (18) corrected by ERRATA 2, ``(N, 6, 3, 13)``.
+
+    ``M_i[k, e] = d(U_i, V_i, W_i)_k / dE_e`` for the thirteen elements of eq. (17), in the order of
+    :data:`ELEMENTS`, treating the six q_jk as independent. Kept in the paper's layout so that it can
+    be read against eq. (18) row by row (eq. 18 prints the transpose).
+    """
+    q = np.asarray(rotation, dtype=float).reshape(-1, 3, 3)
+    n = len(q)
+    theta, eta = geometry.theta_rad, geometry.eta_rad
+    r_b, r_p = geometry.base_radius_m, geometry.platform_radius_m
+    ce, se = np.cos(eta), np.sin(eta)
+    m = np.zeros((n, 6, 3, 13))
+    for k in range(3):
+        m[:, :, k, k] = 1.0  # dx, dy, dz
+    m[:, :, 0, 3] = -np.cos(theta)  # dR_B
+    m[:, :, 1, 3] = -np.sin(theta)
+    for k in range(3):  # dR_p: row k of Q times (cos eta, sin eta)
+        m[:, :, k, 4] = q[:, k, 0, None] * ce + q[:, k, 1, None] * se
+        m[:, :, k, 6] = r_p * (q[:, k, 1, None] * ce - q[:, k, 0, None] * se)  # d eta
+    m[:, :, 0, 5] = r_b * np.sin(theta)  # d theta
+    m[:, :, 1, 5] = -r_b * np.cos(theta)  # ERRATA 2: the paper prints +R_B cos(theta)
+    for k in range(3):  # dq_k1, dq_k2 enter only their own row k
+        m[:, :, k, 7 + 2 * k] = r_p * ce
+        m[:, :, k, 8 + 2 * k] = r_p * se
+    return m
+
+
+def paper_element_errors(alpha_rad, beta_rad, budget, convention=Orientation.PAPER):
+    """Return dE_i of eq. (17), shape ``(N, 6, 13)``, as the paper reads it.
+
+    Magnitudes positive for x..eta; ``dq_jk = (dq_jk/dalpha) dalpha + (dq_jk/dbeta) dbeta`` with
+    ``dalpha = dbeta`` = the budget's orientation accuracy, eq. (23).
+    """
+    alpha = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
+    beta = np.atleast_1d(np.asarray(beta_rad, dtype=float))
+    dq_alpha, dq_beta = rotation_derivatives(alpha, beta, convention)
+    dq = (dq_alpha + dq_beta) * budget.orientation_rad
+    tol = budget.parameter_tolerances()  # (6, 9)
+    e = np.empty(alpha.shape + (6, 13))
+    e[..., 0:7] = tol[:, 0:7]
+    q_part = np.stack([dq[:, 0, 0], dq[:, 0, 1], dq[:, 1, 0], dq[:, 1, 1], dq[:, 2, 0], dq[:, 2, 1]], -1)
+    e[..., 7:13] = q_part[:, None, :]
+    return e
+
+
+def paper_leg_error_m(position_m, alpha_rad, beta_rad, geometry, budget, convention=Orientation.PAPER):
+    """Return the paper's dc_i, eqs. (15)-(18) read literally (see module docstring), ``(N, 6)``, m.
+
+    ``dF_i = M_i dE_i`` (eq. 16), then ``dc_i = (|U_i dU_i| + |V_i dV_i| + |W_i dW_i|) / c_i``:
+    eq. (15) with "the modules of each term" as in Figure 7.
+    """
+    position, alpha, beta = _pose_arrays(position_m, alpha_rad, beta_rad)
+    q = rotation_matrix(alpha, beta, convention)
+    m = transmission_matrices(q, geometry)
+    d_f = np.einsum("nike,nie->nik", m, paper_element_errors(alpha, beta, budget, convention))
+    legs = position[:, None, :] + np.einsum("njk,ik->nij", q, geometry.platform_joints_m()) - geometry.base_joints_m()
+    c = np.sqrt(np.einsum("nij,nij->ni", legs, legs))
+    return np.einsum("nik->ni", np.abs(legs * d_f)) / c

@@ -1,0 +1,107 @@
+"""Small numpy helpers: batched rotations, unit vectors, angles between vectors.
+
+Shapes follow one rule: time (or sample) is axis 0. A rotation stack is ``(N, 3, 3)``, a vector
+stack ``(N, 3)``.
+"""
+
+import numpy as np
+
+
+def rot_x(angle_rad):
+    """Return rotation matrices about x, shape ``angle.shape + (3, 3)``.
+
+    >>> np.allclose(rot_x(np.pi / 2) @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])
+    True
+    """
+    a = np.asarray(angle_rad, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    one, zero = np.ones_like(a), np.zeros_like(a)
+    return np.stack(
+        [
+            np.stack([one, zero, zero], -1),
+            np.stack([zero, c, -s], -1),
+            np.stack([zero, s, c], -1),
+        ],
+        -2,
+    )
+
+
+def rot_z(angle_rad):
+    """Return rotation matrices about z, shape ``angle.shape + (3, 3)``.
+
+    >>> np.allclose(rot_z(np.pi / 2) @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    True
+    """
+    a = np.asarray(angle_rad, dtype=float)
+    c, s = np.cos(a), np.sin(a)
+    one, zero = np.ones_like(a), np.zeros_like(a)
+    return np.stack(
+        [
+            np.stack([c, -s, zero], -1),
+            np.stack([s, c, zero], -1),
+            np.stack([zero, zero, one], -1),
+        ],
+        -2,
+    )
+
+
+def norm(v):
+    """Return the Euclidean length along the last axis."""
+    return np.sqrt(np.einsum("...i,...i->...", v, v))
+
+
+def unit(v):
+    """Return ``v`` scaled to unit length along the last axis."""
+    v = np.asarray(v, dtype=float)
+    return v / norm(v)[..., None]
+
+
+def angle_between_rad(a, b):
+    """Return the angle between vectors along the last axis, accurate at small angles.
+
+    Uses ``atan2(|a x b|, a . b)``, which keeps full precision for the microradian angles of the
+    point-ahead, where ``arccos`` of a dot product loses half the digits.
+
+    >>> round(float(angle_between_rad([1.0, 0.0, 0.0], [1.0, 1e-9, 0.0])), 18)
+    1e-09
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return np.arctan2(norm(np.cross(a, b)), np.einsum("...i,...i->...", a, b))
+
+
+def skew(v):
+    """Return the cross-product matrices ``[v]x`` of vectors ``(..., 3)``, shape ``(..., 3, 3)``."""
+    v = np.asarray(v, dtype=float)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    zero = np.zeros_like(x)
+    return np.stack(
+        [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2
+    )
+
+
+def rotation_from_vector(phi_rad):
+    """Return the rotation matrices ``exp([phi]x)`` of rotation vectors ``(..., 3)`` (Rodrigues)."""
+    phi = np.asarray(phi_rad, dtype=float)
+    angle = norm(phi)
+    small = angle < 1e-8
+    safe = np.where(small, 1.0, angle)
+    # Series for small angles keeps the result exact to rounding.
+    a = np.where(small, 1.0 - angle**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - angle**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    k = skew(phi)
+    eye = np.broadcast_to(np.eye(3), k.shape)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def perpendicular_basis(n):
+    """Return two unit vectors ``(e1, e2)``, each ``(..., 3)``, spanning the plane normal to ``n``.
+
+    ``e1`` is ``n x x_hat`` normalised and ``e2 = n x e1``: continuous in ``n`` everywhere except
+    where ``n`` is parallel to x, which a boresight within 90 deg of the base normal never is.
+    """
+    n = unit(n)
+    ref = np.broadcast_to(np.array([1.0, 0.0, 0.0]), n.shape)
+    e1 = unit(np.cross(n, ref))
+    e2 = np.cross(n, e1)
+    return e1, e2

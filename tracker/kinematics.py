@@ -1,0 +1,182 @@
+"""Gough-Stewart geometry, inverse kinematics, Jacobian, conditioning and forward kinematics.
+
+Paper Section 2.1, eqs. (2)-(14), with the joint angles of ERRATA 1 (4 pi/3, not 3/(4 pi)).
+Frames: the base frame has its origin at the centre of the fixed base, z along its normal; the
+platform frame (primed) at the centre of the mobile platform. A pose is a position ``r`` ``(N, 3)``
+in metres and a rotation ``Q`` ``(N, 3, 3)`` from platform to base frame. Legs are numbered 1..6 in
+text and 0..5 on axis 1 of every ``(N, 6)`` array.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from .constants import PAPER_HOME_POSITION_M
+from .errors import ConfigError, KinematicsError
+from .functions import norm, rotation_from_vector
+
+
+def joint_angles_rad(separation_rad):
+    """Return the six joint angles, eq. (3)/(5) corrected by ERRATA 1, shape ``(6,)``.
+
+    ``[phi, 2pi/3 - phi, 2pi/3 + phi, 4pi/3 - phi, 4pi/3 + phi, -phi]``: three pairs 2 pi/3 apart.
+
+    >>> np.round(np.degrees(joint_angles_rad(np.pi / 6)), 9).tolist()
+    [30.0, 90.0, 150.0, 210.0, 270.0, -30.0]
+    """
+    p = float(separation_rad)
+    third = 2.0 * math.pi / 3.0
+    return np.array([p, third - p, third + p, 2 * third - p, 2 * third + p, -p])
+
+
+@dataclass(frozen=True)
+class PlatformGeometry:
+    """The hexapod's dimensions. Defaults: the paper's design, Section 3.1.
+
+    ``R_p = 1 m, phi_p = pi/12, R_B = 1.5 m, phi_B = pi/6``, home position ``(0, 0, 0.45) m``.
+    """
+
+    base_radius_m: float = 1.5
+    base_separation_rad: float = math.pi / 6.0
+    platform_radius_m: float = 1.0
+    platform_separation_rad: float = math.pi / 12.0
+    home_position_m: tuple = PAPER_HOME_POSITION_M
+
+    def __post_init__(self):
+        for name in ("base_radius_m", "platform_radius_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name}: must be > 0, got {value}")
+        if len(self.home_position_m) != 3:
+            raise ConfigError(f"home_position_m: must have 3 elements, got {len(self.home_position_m)}")
+
+    @property
+    def theta_rad(self):
+        """Base joint angles theta_i, eq. (3)."""
+        return joint_angles_rad(self.base_separation_rad)
+
+    @property
+    def eta_rad(self):
+        """Platform joint angles eta_i, eq. (5)."""
+        return joint_angles_rad(self.platform_separation_rad)
+
+    def base_joints_m(self):
+        """Return b_i, eq. (2), shape ``(6, 3)``."""
+        return base_joints_m(self.base_radius_m, self.theta_rad)
+
+    def platform_joints_m(self):
+        """Return p'_i in the platform frame, eq. (4), shape ``(6, 3)``."""
+        return platform_joints_m(self.platform_radius_m, self.eta_rad)
+
+
+def base_joints_m(base_radius_m, theta_rad):
+    """Return the base joints b_i = R_B (cos theta_i, sin theta_i, 0), eq. (2), shape ``(..., 6, 3)``.
+
+    ``base_radius_m`` broadcasts against ``theta_rad[..., 0]``: both may carry a batch axis.
+    """
+    theta = np.asarray(theta_rad, dtype=float)
+    radius = np.asarray(base_radius_m, dtype=float)[..., None]
+    return np.stack([radius * np.cos(theta), radius * np.sin(theta), np.zeros_like(theta * radius)], -1)
+
+
+def platform_joints_m(platform_radius_m, eta_rad):
+    """Return the platform joints p'_i = R_p (cos eta_i, sin eta_i, 0), eq. (4), shape ``(..., 6, 3)``."""
+    return base_joints_m(platform_radius_m, eta_rad)
+
+
+def leg_vectors_m(position_m, rotation, base_joints, platform_joints):
+    """Return the leg vectors (U_i, V_i, W_i) = r + Q p'_i - b_i, eqs. (9) and (12)-(14), ``(N, 6, 3)``.
+
+    ``position_m`` ``(N, 3)``, ``rotation`` ``(N, 3, 3)``; joints ``(6, 3)`` or batched ``(N, 6, 3)``.
+    """
+    r = np.asarray(position_m, dtype=float)
+    q = np.asarray(rotation, dtype=float)
+    qp = np.einsum("...jk,...ik->...ij", q, platform_joints)
+    return r[..., None, :] + qp - base_joints
+
+
+def leg_lengths_m(position_m, rotation, geometry):
+    """Return the six leg lengths c_i = |r + Q p'_i - b_i| in metres, eqs. (10)-(11), shape ``(N, 6)``.
+
+    >>> g = PlatformGeometry()
+    >>> c = leg_lengths_m(np.array([g.home_position_m]), np.eye(3)[None], g)
+    >>> bool(np.allclose(c, c[0, 0]))
+    True
+    """
+    legs = leg_vectors_m(position_m, rotation, geometry.base_joints_m(), geometry.platform_joints_m())
+    return norm(legs)
+
+
+def jacobian(position_m, rotation, geometry):
+    """Return the Jacobian ``(N, 6, 6)`` from platform twist to leg-length rates.
+
+    ``dc/dt = J @ (v, omega)``: ``v`` the velocity of the platform centre and ``omega`` the angular
+    velocity, both in the base frame. Row i is ``(u_i, (Q p'_i) x u_i)`` with ``u_i`` the unit leg
+    vector: the derivative of eq. (10) under ``dr = v dt`` and ``dQ = [omega]x Q dt``.
+    """
+    qp = np.einsum("...jk,ik->...ij", np.asarray(rotation, dtype=float), geometry.platform_joints_m())
+    legs = np.asarray(position_m, dtype=float)[..., None, :] + qp - geometry.base_joints_m()
+    u = legs / norm(legs)[..., None]
+    return np.concatenate([u, np.cross(qp, u)], axis=-1)
+
+
+def condition_number(jac):
+    """Return the 2-norm condition number of each Jacobian ``(N, 6, 6)`` -> ``(N,)``.
+
+    The twist mixes metres and radians; with the paper's metre-sized platform both columns blocks
+    are O(1), so the plain ratio of singular values measures the distance from a singular pose.
+    Infinite (not NaN) at an exactly singular pose.
+    """
+    s = np.linalg.svd(jac, compute_uv=False)
+    with np.errstate(divide="ignore"):
+        return np.where(s[..., -1] > 0.0, s[..., 0] / np.where(s[..., -1] > 0, s[..., -1], 1.0), np.inf)
+
+
+@dataclass(frozen=True)
+class ForwardSolution:
+    """Poses recovered from leg lengths by :func:`forward_kinematics`."""
+
+    position_m: np.ndarray  # (N, 3)
+    rotation: np.ndarray  # (N, 3, 3)
+    iterations: int
+    residual_m: np.ndarray = field(repr=False)  # (N,) max |c(pose) - c_target|
+
+
+def forward_kinematics(lengths_m, geometry, seed_position_m, seed_rotation, tolerance_m=1e-12,
+                       max_iterations=30):
+    """Return the poses whose leg lengths are ``lengths_m`` ``(N, 6)``, by Newton iteration.
+
+    Seeded from a nearby pose (``(N, 3)``, ``(N, 3, 3)``; the pose the lengths were commanded for, or
+    the previous sample's). Each step solves ``J dtwist = c_target - c(pose)`` and applies
+    ``r += dv``, ``Q = exp([domega]x) Q``, so ``Q`` stays a rotation. All poses iterate together.
+    Raises :class:`KinematicsError` naming how many poses did not converge, and the worst residual,
+    when the residual is not below ``tolerance_m`` after ``max_iterations`` (a seed too far away, a
+    singular pose, or lengths no pose can have).
+    """
+    target = np.atleast_2d(np.asarray(lengths_m, dtype=float))
+    r = np.array(np.broadcast_to(seed_position_m, (len(target), 3)), dtype=float)
+    q = np.array(np.broadcast_to(seed_rotation, (len(target), 3, 3)), dtype=float)
+    for iteration in range(1, max_iterations + 1):
+        residual = target - leg_lengths_m(r, q, geometry)
+        worst = np.max(np.abs(residual), axis=-1)
+        if np.all(worst < tolerance_m):
+            return ForwardSolution(r, q, iteration - 1, worst)
+        with np.errstate(all="ignore"):
+            try:
+                step = np.linalg.solve(jacobian(r, q, geometry), residual[..., None])[..., 0]
+            except np.linalg.LinAlgError:
+                break
+        if not np.all(np.isfinite(step)):
+            break
+        r = r + step[:, :3]
+        q = rotation_from_vector(step[:, 3:]) @ q
+    residual = np.max(np.abs(target - leg_lengths_m(r, q, geometry)), axis=-1)
+    bad = ~(residual < tolerance_m)
+    if not bad.any():
+        return ForwardSolution(r, q, max_iterations, residual)
+    raise KinematicsError(
+        f"forward kinematics did not converge for {int(bad.sum())} of {len(target)} poses after "
+        f"{max_iterations} Newton steps (worst residual {np.nanmax(residual):.3g} m): seed too far, "
+        "pose singular, or the lengths are out of reach"
+    )

@@ -1,0 +1,91 @@
+"""Limit checks on a commanded trajectory: per-sample problems are flags, not exceptions.
+
+Per leg and sample (``(N, 6)``): stroke, speed, acceleration. Per sample (``(N,)``): tilt beyond
+beta_max, a near-singular pose (Jacobian condition above the threshold), a boresight error over the
+eq. (23) budget, and the boresight within the Sun-exclusion angle (a warning: it does not make
+``within_limits`` false, since it is the optics, not the hexapod, that it endangers).
+"""
+
+from dataclasses import dataclass
+import enum
+import math
+
+import numpy as np
+
+from .errors import ConfigError
+
+
+class Violation(enum.IntFlag):
+    """What a sample violates. Leg flags and pose flags share one space so they can be OR-ed."""
+
+    NONE = 0
+    STROKE = 1
+    SPEED = 2
+    ACCELERATION = 4
+    TILT = 8
+    SINGULAR = 16
+    POINTING = 32
+    SUN = 64
+
+
+LEG_FLAGS = Violation.STROKE | Violation.SPEED | Violation.ACCELERATION
+POSE_FLAGS = Violation.TILT | Violation.SINGULAR | Violation.POINTING
+WARNING_FLAGS = Violation.SUN
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Actuator and workspace limits, SI units."""
+
+    stroke_min_m: float
+    stroke_max_m: float
+    speed_max_m_s: float
+    acceleration_max_m_s2: float
+    beta_max_rad: float
+    condition_max: float
+
+    def __post_init__(self):
+        for name in ("stroke_min_m", "stroke_max_m", "speed_max_m_s", "acceleration_max_m_s2",
+                     "beta_max_rad", "condition_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ConfigError(f"{name}: must be > 0, got {value}")
+        if self.stroke_max_m <= self.stroke_min_m:
+            raise ConfigError(
+                f"stroke_max_m: must be > stroke_min_m ({self.stroke_min_m}), got {self.stroke_max_m}")
+        if self.beta_max_rad >= math.pi / 2:
+            raise ConfigError(f"beta_max_rad: must be < pi/2, got {self.beta_max_rad}")
+        if self.condition_max <= 1.0:
+            raise ConfigError(f"condition_max: must be > 1, got {self.condition_max}")
+
+
+def leg_flags(length_m, velocity_m_s, acceleration_m_s2, limits):
+    """Return the per-leg flags ``(N, 6)`` (int) for lengths, velocities and accelerations ``(N, 6)``."""
+    flags = np.zeros(np.shape(length_m), dtype=np.int64)
+    flags |= np.where((length_m < limits.stroke_min_m) | (length_m > limits.stroke_max_m), int(Violation.STROKE), 0)
+    flags |= np.where(np.abs(velocity_m_s) > limits.speed_max_m_s, int(Violation.SPEED), 0)
+    flags |= np.where(np.abs(acceleration_m_s2) > limits.acceleration_max_m_s2, int(Violation.ACCELERATION), 0)
+    return flags
+
+
+def pose_flags(beta_rad, condition, pointing_error_rad, pointing_budget_rad, sun_separation_rad,
+               sun_exclusion_rad, limits):
+    """Return the per-sample flags ``(N,)`` (int): tilt, singular, pointing; Sun as a warning."""
+    flags = np.zeros(np.shape(beta_rad), dtype=np.int64)
+    flags |= np.where(np.abs(beta_rad) > limits.beta_max_rad, int(Violation.TILT), 0)
+    flags |= np.where(~(condition <= limits.condition_max), int(Violation.SINGULAR), 0)
+    flags |= np.where(~(pointing_error_rad <= pointing_budget_rad), int(Violation.POINTING), 0)
+    flags |= np.where(sun_separation_rad < sun_exclusion_rad, int(Violation.SUN), 0)
+    return flags
+
+
+def flag_names(flags):
+    """Return the names of the flags set in one integer, e.g. ``['STROKE', 'SPEED']``."""
+    return [v.name for v in Violation if v is not Violation.NONE and int(flags) & int(v)]
+
+
+def windows(mask):
+    """Return ``(start, stop)`` index pairs of the runs of True in a boolean ``(N,)`` array."""
+    m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return list(zip(edges[0::2], edges[1::2]))

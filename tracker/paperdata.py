@@ -1,0 +1,63 @@
+"""The paper's tables, read from the data files shipped with the package (``data/`` in the repo).
+
+``paper_table1.csv`` -> :class:`~tracker.envelopes.ErrorBudget` (Table 1, with eq. (23) for the
+orientation accuracy); ``paper_table2.csv`` -> the published minima of Table 2.
+"""
+
+import csv
+from dataclasses import dataclass
+from importlib import resources
+import io
+
+import numpy as np
+
+from .constants import PAPER_DIVERGENCE_RAD
+from .envelopes import ErrorBudget, orientation_accuracy_rad
+
+_TO_SI = {"mrad": 1e-3, "mm": 1e-3, "cm": 1e-2, "m": 1.0, "rad": 1.0}
+
+
+def shipped_file(name):
+    """Return a traversable for a file in the package's shipped data (``data/`` in the repo)."""
+    return resources.files("tracker.shipped_data").joinpath(name)
+
+
+def _rows(name):
+    text = shipped_file(name).read_text(encoding="utf-8")
+    lines = [line for line in io.StringIO(text) if not line.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def table1_budget(divergence_rad=PAPER_DIVERGENCE_RAD):
+    """Return Table 1 as an :class:`ErrorBudget` in SI units; orientation accuracy from eq. (23)."""
+    values = {}
+    for row in _rows("paper_table1.csv"):
+        key = (row["element"], int(row["leg"]) if row["leg"] else None)
+        values[key] = float(row["value"]) * _TO_SI[row["unit"]]
+    return ErrorBudget(
+        position_m=tuple(values[(axis, None)] for axis in "xyz"),
+        base_radius_m=values[("R_B", None)],
+        platform_radius_m=values[("R_p", None)],
+        theta_rad=tuple(values[("theta", leg)] for leg in range(1, 7)),
+        eta_rad=tuple(values[("eta", leg)] for leg in range(1, 7)),
+        orientation_rad=orientation_accuracy_rad(divergence_rad),
+    )
+
+
+@dataclass(frozen=True)
+class Table2:
+    """Table 2 in SI units, each ``(6,)``, leg 1 first."""
+
+    dc_m: np.ndarray
+    alpha_rad: np.ndarray
+    beta_rad: np.ndarray
+
+
+def table2():
+    """Return the paper's Table 2 (dc in metres: the printed values are cm, ERRATA 6)."""
+    rows = sorted(_rows("paper_table2.csv"), key=lambda row: int(row["leg"]))
+    return Table2(
+        dc_m=np.array([float(row["dc_cm"]) * 1e-2 for row in rows]),
+        alpha_rad=np.array([float(row["alpha_rad"]) for row in rows]),
+        beta_rad=np.array([float(row["beta_rad"]) for row in rows]),
+    )

@@ -1,0 +1,86 @@
+"""Forward error analysis: how far the boresight turns for given leg-length and geometry errors.
+
+The engineer's question (ERRATA 9). To first order a pose error ``dtwist = (dr, domega)`` satisfies
+``J dtwist = dc - G dg`` (``J``: :func:`~tracker.kinematics.jacobian`; ``G = dc/dg`` for the geometry
+``g = (R_B, R_p, theta_1..6, eta_1..6)``), and the boresight ``n`` turns by ``|domega x n|``: the part
+of ``domega`` across ``n``. Over a box of errors (each error anywhere in +-its tolerance) the largest
+turn is the farthest vertex of a planar zonotope, found exactly by :func:`max_norm_over_box`.
+"""
+
+import numpy as np
+
+from .envelopes import sensitivities
+from .functions import perpendicular_basis
+from .kinematics import jacobian
+from .orientation import rotation_matrix
+
+
+def max_norm_over_box(generators):
+    """Return ``max |sum_j s_j g_j|`` over ``s in [-1, 1]^k`` for planar generators ``(N, 2, k)``.
+
+    The maximum of a convex function on a box is at a vertex; the image of the box is a zonotope
+    whose vertices are ``sum_j sign(g_j . u) g_j`` for directions ``u`` just either side of the
+    normals of the generators. Each generator's normal gives two candidate vertices, so the answer
+    is exact with ``2k`` candidates instead of ``2^k``.
+    """
+    g = np.asarray(generators, dtype=float)
+    normals = np.stack([-g[:, 1, :], g[:, 0, :]], axis=1)  # (N, 2, k): normal of generator j
+    side = np.einsum("nal,naj->njl", g, normals)  # (N, j, l): g_l . normal_j
+    along = np.einsum("nal,naj->njl", g, g)  # g_l . g_j, decides generators parallel to g_j
+    signs = np.sign(side)
+    signs = np.where(signs == 0.0, np.sign(along), signs)
+    k = g.shape[2]
+    best = np.zeros(len(g))
+    for chosen in (1.0, -1.0):
+        s = signs.copy()
+        s[:, np.arange(k), np.arange(k)] = chosen
+        # parallel generators follow the chosen sign of generator j
+        s = np.where((np.sign(side) == 0.0) & ~np.eye(k, dtype=bool), chosen * np.sign(along), s)
+        vertices = np.einsum("njl,nal->nja", s, g)
+        best = np.maximum(best, np.max(np.hypot(vertices[..., 0], vertices[..., 1]), axis=1))
+    return best
+
+
+def pointing_generators(position_m, alpha_rad, beta_rad, convention, geometry, actuator_tolerance_m,
+                        budget=None):
+    """Return the planar generators ``(N, 2, k)`` of the boresight error, radians.
+
+    ``k = 6`` (each leg's length error within +-``actuator_tolerance_m``) or, with ``budget``, ``6 + 14``
+    (plus ``R_B, R_p``, the six ``theta_i`` and the six ``eta_i`` of the budget).
+    Also returns the Jacobians ``(N, 6, 6)``.
+    """
+    alpha = np.atleast_1d(np.asarray(alpha_rad, dtype=float))
+    beta = np.atleast_1d(np.asarray(beta_rad, dtype=float))
+    position = np.broadcast_to(np.asarray(position_m, dtype=float), alpha.shape + (3,))
+    q = rotation_matrix(alpha, beta, convention)
+    jac = jacobian(position, q, geometry)
+    e1, e2 = perpendicular_basis(q[..., :, 2])
+    # rows of J^-1 that give omega, projected on the plane across the boresight: (N, 2, 6)
+    inverse = np.linalg.inv(jac)
+    across = np.einsum("nak,nkl->nal", np.stack([e1, e2], axis=1), inverse[:, 3:6, :])
+    generators = across * actuator_tolerance_m
+    if budget is not None:
+        sens, _ = sensitivities(position, alpha, beta, convention, geometry)
+        tol = budget.parameter_tolerances()
+        n = len(alpha)
+        # G: (N, 6 legs, 14 geometry parameters), each scaled by its tolerance
+        g = np.zeros((n, 6, 14))
+        g[:, :, 0] = sens[..., 3] * tol[:, 3]
+        g[:, :, 1] = sens[..., 4] * tol[:, 4]
+        legs = np.arange(6)
+        g[:, legs, 2 + legs] = sens[..., 5] * tol[:, 5]
+        g[:, legs, 8 + legs] = sens[..., 6] * tol[:, 6]
+        generators = np.concatenate([generators, -np.einsum("nal,nlk->nak", across, g)], axis=2)
+    return generators, jac
+
+
+def worst_pointing_error_rad(position_m, alpha_rad, beta_rad, convention, geometry, actuator_tolerance_m,
+                             budget=None):
+    """Return the first-order worst boresight error ``(N,)`` in radians, and the Jacobians.
+
+    Every leg's length error anywhere within +-``actuator_tolerance_m`` (and, with ``budget``, the
+    geometry errors of the budget too), the worst combination of those.
+    """
+    generators, jac = pointing_generators(position_m, alpha_rad, beta_rad, convention, geometry,
+                                          actuator_tolerance_m, budget)
+    return max_norm_over_box(generators), jac

@@ -1,0 +1,93 @@
+"""The ground station: where it is, how the hexapod base is turned, and its observing limits.
+
+Frames: ENU is the local East-North-Up frame of the WGS84 geodetic position. The hexapod base frame
+is ENU turned about Up so that its x axis points at azimuth ``mount_yaw_deg`` (from North through
+East); its z axis is Up.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import numpy as np
+
+from .errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Weather:
+    """Conditions at the station for the refraction model (Skyfield's ``refraction``)."""
+
+    temperature_c: float = 10.0
+    pressure_mbar: float = 1010.0
+
+    def __post_init__(self):
+        if not (-90.0 <= self.temperature_c <= 60.0):
+            raise ConfigError(f"temperature_c: must be within [-90, 60], got {self.temperature_c}")
+        if not (0.0 <= self.pressure_mbar <= 1100.0):
+            raise ConfigError(f"pressure_mbar: must be within [0, 1100], got {self.pressure_mbar}")
+
+
+@dataclass(frozen=True)
+class Station:
+    """A ground station. Angles in degrees, heights in metres (WGS84)."""
+
+    name: str
+    latitude_deg: float
+    longitude_deg: float
+    height_m: float
+    mount_yaw_deg: float = 0.0
+    elevation_mask_deg: float = 10.0
+    sun_exclusion_deg: float = 30.0
+    weather: Optional[Weather] = None
+
+    def __post_init__(self):
+        checks = (
+            ("latitude_deg", -90.0, 90.0),
+            ("longitude_deg", -180.0, 360.0),
+            ("height_m", -500.0, 9000.0),
+            ("mount_yaw_deg", -360.0, 360.0),
+            ("elevation_mask_deg", -5.0, 89.0),
+            ("sun_exclusion_deg", 0.0, 180.0),
+        )
+        for name, low, high in checks:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and low <= value <= high):
+                raise ConfigError(f"{name}: must be within [{low:g}, {high:g}], got {value}")
+
+    def refraction_weather(self):
+        """Return the weather for refraction: the configured one, or a standard atmosphere.
+
+        The standard atmosphere is Skyfield's: 10 deg C and 1010 mbar scaled by exp(-h / 9.1 km).
+        """
+        if self.weather is not None:
+            return self.weather
+        return Weather(10.0, 1010.0 * math.exp(-self.height_m / 9.1e3))
+
+    def enu_from_itrs(self):
+        """Return the rotation from ITRS (ECEF) axes to this station's ENU axes, ``(3, 3)``."""
+        lat, lon = math.radians(self.latitude_deg), math.radians(self.longitude_deg)
+        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+        return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
+
+    def base_from_enu(self):
+        """Return the rotation from ENU to the hexapod base frame, ``(3, 3)``.
+
+        Rows are the base axes in ENU: ``x = (sin psi, cos psi, 0)`` (azimuth psi), ``y = z x x``,
+        ``z = Up``.
+        """
+        psi = math.radians(self.mount_yaw_deg)
+        return np.array([[math.sin(psi), math.cos(psi), 0.0], [-math.cos(psi), math.sin(psi), 0.0],
+                         [0.0, 0.0, 1.0]])
+
+
+def azimuth_elevation_deg(enu):
+    """Return (azimuth, elevation) in degrees of ENU vectors ``(..., 3)``; azimuth in [0, 360).
+
+    >>> [round(float(v), 9) for v in azimuth_elevation_deg(np.array([1.0, 0.0, 1.0]))]
+    [90.0, 45.0]
+    """
+    enu = np.asarray(enu, dtype=float)
+    az = np.degrees(np.arctan2(enu[..., 0], enu[..., 1])) % 360.0
+    el = np.degrees(np.arctan2(enu[..., 2], np.hypot(enu[..., 0], enu[..., 1])))
+    return az, el

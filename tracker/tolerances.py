@@ -1,0 +1,316 @@
+"""Section 3.1 of the paper as an analysis: leg tolerances over the orientation domain.
+
+Two analyses over ``alpha in [0, 2 pi)``, ``beta in [0, beta_max]`` at a fixed platform position:
+
+- the paper's (always with the ``paper`` convention, as in the paper): for each leg the global
+  minimum of the paper's number :func:`~tracker.envelopes.paper_leg_error_m`, by a dense grid and
+  scipy refinement from the grid's local minima (which covers minima on the boundary and on the
+  kinks of the absolute values, ERRATA 4: they are not critical points);
+- the engineer's (in the selected convention): the maximum of the ``worst`` and ``rss`` envelopes
+  per leg (the tolerance an actuator must really hold) and the forward question: for given actuator
+  tolerances, the boresight error over the domain against the eq. (23) budget, and where the
+  Jacobian is near-singular.
+
+:func:`search` does the paper's general case: the extrema over ``(alpha, beta, x, y, z)``.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import numpy as np
+
+from .envelopes import envelopes_m, paper_leg_error_m
+from .kinematics import condition_number
+from .orientation import Orientation
+from .pointing_error import worst_pointing_error_rad
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The orientation domain and its sampling grid (alpha excludes 2 pi, beta includes beta_max)."""
+
+    beta_max_rad: float = 2.0 * math.pi / 9.0
+    alpha_steps: int = 360
+    beta_steps: int = 81
+
+    def grid(self):
+        """Return ``(alpha, beta)`` each of shape ``(beta_steps, alpha_steps)``."""
+        alpha = np.linspace(0.0, 2.0 * math.pi, self.alpha_steps, endpoint=False)
+        beta = np.linspace(0.0, self.beta_max_rad, self.beta_steps)
+        return np.meshgrid(alpha, beta)
+
+
+@dataclass(frozen=True)
+class LegExtrema:
+    """One extremum per leg: values ``(6,)`` in metres and where they are."""
+
+    value_m: np.ndarray
+    alpha_rad: np.ndarray
+    beta_rad: np.ndarray
+    position_m: np.ndarray  # (6, 3)
+
+
+def _local_minima(values, limit):
+    """Return flat indices of up to ``limit`` grid local minima of ``values`` ``(B, A)`` (alpha periodic)."""
+    padded = np.pad(values, ((1, 1), (0, 0)), constant_values=np.inf)
+    is_min = np.ones(values.shape, dtype=bool)
+    for db in (-1, 0, 1):
+        for da in (-1, 0, 1):
+            if db == 0 and da == 0:
+                continue
+            neighbour = np.roll(padded, da, axis=1)[1 + db: 1 + db + values.shape[0]]
+            is_min &= values <= neighbour
+    flat = np.flatnonzero(is_min)
+    order = np.argsort(values.ravel()[flat])
+    picked = flat[order][:limit]
+    if len(picked) == 0:
+        picked = np.array([np.argmin(values)])
+    return picked
+
+
+def _refine(objective, start, lower, upper):
+    """Minimise ``objective(x)`` from ``start`` within the box, Nelder-Mead (derivative-free: kinks)."""
+    from scipy.optimize import minimize  # ~0.5 s to import: only the tolerance analysis needs it
+
+    result = minimize(objective, start, method="Nelder-Mead", bounds=list(zip(lower, upper)),
+                      options={"xatol": 1e-9, "fatol": 1e-15, "maxiter": 4000})
+    return result.x, float(result.fun)
+
+
+def _extrema_over_grid(evaluate, domain, sign, candidates=6):
+    """Return :class:`LegExtrema` of ``sign * evaluate`` minimised over the domain for each leg.
+
+    ``evaluate(alpha, beta)`` takes ``(M,)`` arrays and returns ``(M, 6)`` metres. ``sign=+1`` finds
+    minima, ``-1`` maxima.
+    """
+    alpha, beta = domain.grid()
+    values = sign * evaluate(alpha.ravel(), beta.ravel()).reshape(alpha.shape + (6,))
+    d_alpha = 2.0 * math.pi / domain.alpha_steps
+    d_beta = domain.beta_max_rad / max(domain.beta_steps - 1, 1)
+    best_value, best_alpha, best_beta = np.empty(6), np.empty(6), np.empty(6)
+    for leg in range(6):
+        best = (np.inf, 0.0, 0.0)
+        for flat in _local_minima(values[..., leg], candidates):
+            a0, b0 = alpha.ravel()[flat], beta.ravel()[flat]
+            lower = (a0 - 2 * d_alpha, max(0.0, b0 - 2 * d_beta))
+            upper = (a0 + 2 * d_alpha, min(domain.beta_max_rad, b0 + 2 * d_beta))
+
+            def objective(x, leg=leg):
+                return sign * evaluate(np.array([x[0]]), np.array([x[1]]))[0, leg]
+
+            x, value = _refine(objective, np.array([a0, b0]), lower, upper)
+            grid_value = values.ravel().reshape(-1, 6)[flat, leg]
+            if grid_value <= value:  # refinement never loses the grid point
+                x, value = np.array([a0, b0]), grid_value
+            if value < best[0]:
+                best = (value, x[0] % (2.0 * math.pi), x[1])
+        best_value[leg], best_alpha[leg], best_beta[leg] = best
+    return best_value * sign, best_alpha, best_beta
+
+
+def paper_minima(position_m, geometry, budget, domain):
+    """Return the global minimum of the paper's dc_i per leg over the domain (paper convention)."""
+
+    def evaluate(alpha, beta):
+        return paper_leg_error_m(position_m, alpha, beta, geometry, budget, Orientation.PAPER)
+
+    value, alpha, beta = _extrema_over_grid(evaluate, domain, +1.0)
+    return LegExtrema(value, alpha, beta, np.tile(position_m, (6, 1)))
+
+
+def envelope_maxima(position_m, geometry, budget, domain, convention):
+    """Return the maxima of the ``worst`` and ``rss`` envelopes per leg over the domain."""
+
+    def worst(alpha, beta):
+        return envelopes_m(position_m, alpha, beta, convention, geometry, budget)[1]
+
+    def rss(alpha, beta):
+        return envelopes_m(position_m, alpha, beta, convention, geometry, budget)[2]
+
+    out = []
+    for evaluate in (worst, rss):
+        value, alpha, beta = _extrema_over_grid(evaluate, domain, -1.0)
+        out.append(LegExtrema(value, alpha, beta, np.tile(position_m, (6, 1))))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class PointingAnalysis:
+    """The forward analysis for one actuator tolerance, over the domain grid."""
+
+    actuator_tolerance_m: float
+    budget_rad: float
+    fraction_within_budget: float
+    fraction_within_budget_with_geometry: float
+    worst_pointing_rad: float
+    worst_alpha_rad: float
+    worst_beta_rad: float
+    worst_pointing_with_geometry_rad: float
+    worst_with_geometry_alpha_rad: float
+    worst_with_geometry_beta_rad: float
+    pointing_map_rad: np.ndarray  # (beta_steps, alpha_steps), actuators only
+    pointing_map_with_geometry_rad: np.ndarray
+
+
+def pointing_analysis(position_m, geometry, budget, domain, convention, actuator_tolerance_m):
+    """Return the :class:`PointingAnalysis` for one actuator tolerance (metres)."""
+    alpha, beta = domain.grid()
+    a, b = alpha.ravel(), beta.ravel()
+    alone, _ = worst_pointing_error_rad(position_m, a, b, convention, geometry, actuator_tolerance_m)
+    total, _ = worst_pointing_error_rad(position_m, a, b, convention, geometry, actuator_tolerance_m, budget)
+    i, j = int(np.argmax(alone)), int(np.argmax(total))
+    return PointingAnalysis(
+        actuator_tolerance_m=actuator_tolerance_m,
+        budget_rad=budget.orientation_rad,
+        fraction_within_budget=float(np.mean(alone <= budget.orientation_rad)),
+        fraction_within_budget_with_geometry=float(np.mean(total <= budget.orientation_rad)),
+        worst_pointing_rad=float(alone[i]),
+        worst_alpha_rad=float(a[i]),
+        worst_beta_rad=float(b[i]),
+        worst_pointing_with_geometry_rad=float(total[j]),
+        worst_with_geometry_alpha_rad=float(a[j]),
+        worst_with_geometry_beta_rad=float(b[j]),
+        pointing_map_rad=alone.reshape(alpha.shape),
+        pointing_map_with_geometry_rad=total.reshape(alpha.shape),
+    )
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """The Jacobian's condition number over the domain grid."""
+
+    threshold: float
+    max_condition: float
+    max_alpha_rad: float
+    max_beta_rad: float
+    fraction_above_threshold: float
+    condition_map: np.ndarray  # (beta_steps, alpha_steps)
+
+
+def conditioning(position_m, geometry, domain, convention, threshold):
+    """Return the :class:`Conditioning` of the Jacobian over the domain grid."""
+    from .kinematics import jacobian
+    from .orientation import rotation_matrix
+
+    alpha, beta = domain.grid()
+    a, b = alpha.ravel(), beta.ravel()
+    position = np.broadcast_to(np.asarray(position_m, dtype=float), (len(a), 3))
+    cond = condition_number(jacobian(position, rotation_matrix(a, b, convention), geometry))
+    i = int(np.argmax(cond))
+    return Conditioning(threshold, float(cond[i]), float(a[i]), float(b[i]), float(np.mean(cond > threshold)),
+                        cond.reshape(alpha.shape))
+
+
+def security_factor(tolerance_m, required_m):
+    """Return the paper's security factor ``(required - tolerance) / required`` (Section 3.1).
+
+    With Table 2's dc_5 = 0.186 mm: 0.15 mm -> 19.35 %, 0.10 mm -> 46.24 %.
+
+    >>> round(100 * security_factor(0.15e-3, 0.186e-3), 2), round(100 * security_factor(0.10e-3, 0.186e-3), 2)
+    (19.35, 46.24)
+    """
+    return (required_m - tolerance_m) / required_m
+
+
+@dataclass(frozen=True)
+class SearchRanges:
+    """Box of the general case (paper Section 4): alpha, beta over the domain and x, y, z ranges (m)."""
+
+    x_m: tuple
+    y_m: tuple
+    z_m: tuple
+    steps: tuple = (72, 9, 5, 5, 5)  # grid points along alpha, beta, x, y, z
+
+
+def search(geometry, budget, domain, ranges, convention):
+    """Return ``(paper_min, worst_max)`` :class:`LegExtrema` over ``(alpha, beta, x, y, z)``.
+
+    A grid over the five-dimensional box, then Nelder-Mead from the best grid points of each leg.
+    The paper's number uses the paper convention; the ``worst`` envelope the selected one.
+    """
+    na, nb, nx, ny, nz = ranges.steps
+    axes = [
+        np.linspace(0.0, 2.0 * math.pi, na, endpoint=False),
+        np.linspace(0.0, domain.beta_max_rad, nb),
+        np.linspace(*ranges.x_m, nx),
+        np.linspace(*ranges.y_m, ny),
+        np.linspace(*ranges.z_m, nz),
+    ]
+    mesh = [m.ravel() for m in np.meshgrid(*axes, indexing="ij")]
+    points = np.stack(mesh, -1)
+    lower_box = np.array([-np.inf, 0.0, ranges.x_m[0], ranges.y_m[0], ranges.z_m[0]])
+    upper_box = np.array([np.inf, domain.beta_max_rad, ranges.x_m[1], ranges.y_m[1], ranges.z_m[1]])
+    step = np.array([(a[1] - a[0]) if len(a) > 1 else 0.0 for a in axes])
+
+    def paper(x):
+        return paper_leg_error_m(x[:, 2:5], x[:, 0], x[:, 1], geometry, budget, Orientation.PAPER)
+
+    def worst(x):
+        return envelopes_m(x[:, 2:5], x[:, 0], x[:, 1], convention, geometry, budget)[1]
+
+    results = []
+    for evaluate, sign in ((paper, 1.0), (worst, -1.0)):
+        values = sign * evaluate(points)
+        value_out, where = np.empty(6), np.empty((6, 5))
+        for leg in range(6):
+            best_value, best_x = np.inf, None
+            for flat in np.argsort(values[:, leg])[:4]:
+                x0 = points[flat]
+                lower = np.maximum(x0 - 2 * step, lower_box)
+                upper = np.minimum(x0 + 2 * step, upper_box)
+
+                def objective(x, leg=leg):
+                    return sign * evaluate(x[None])[0, leg]
+
+                x, value = _refine(objective, x0, lower, upper)
+                if values[flat, leg] <= value:
+                    x, value = x0, values[flat, leg]
+                if value < best_value:
+                    best_value, best_x = value, x
+            value_out[leg], where[leg] = best_value * sign, best_x
+        where[:, 0] %= 2.0 * math.pi
+        results.append(LegExtrema(value_out, where[:, 0], where[:, 1], where[:, 2:5]))
+    return tuple(results)
+
+
+@dataclass(frozen=True)
+class ToleranceReport:
+    """Everything ``tracker tolerances`` reports, SI units."""
+
+    convention: Orientation
+    position_m: tuple
+    domain: Domain
+    orientation_budget_rad: float
+    paper_min: LegExtrema
+    worst_max: LegExtrema
+    rss_max: LegExtrema
+    pointing: tuple  # of PointingAnalysis, one per actuator tolerance
+    conditioning: Conditioning
+    paper_map_m: np.ndarray  # (beta_steps, alpha_steps, 6): Figure 7
+    search: Optional[tuple] = None  # (paper_min, worst_max) over the 5-D box, when asked
+
+
+def analyse(geometry, budget, domain, convention, position_m, actuator_tolerances_m, condition_max,
+            ranges=None):
+    """Return the :class:`ToleranceReport` of Section 3.1 for one platform position."""
+    convention = Orientation(convention)
+    position = tuple(float(v) for v in position_m)
+    alpha, beta = domain.grid()
+    paper_map = paper_leg_error_m(position, alpha.ravel(), beta.ravel(), geometry, budget,
+                                  Orientation.PAPER).reshape(alpha.shape + (6,))
+    worst, rss = envelope_maxima(position, geometry, budget, domain, convention)
+    return ToleranceReport(
+        convention=convention,
+        position_m=position,
+        domain=domain,
+        orientation_budget_rad=budget.orientation_rad,
+        paper_min=paper_minima(position, geometry, budget, domain),
+        worst_max=worst,
+        rss_max=rss,
+        pointing=tuple(pointing_analysis(position, geometry, budget, domain, convention, t)
+                       for t in actuator_tolerances_m),
+        conditioning=conditioning(position, geometry, domain, convention, condition_max),
+        paper_map_m=paper_map,
+        search=None if ranges is None else search(geometry, budget, domain, ranges, convention),
+    )
