@@ -51,7 +51,42 @@ def build_parser():
                          f"--{axis}-range={default})")
     tol.add_argument("--plot", metavar="FILE.png", help="write Figure 7 and the pointing/conditioning maps")
     tol.set_defaults(run=run_tolerances)
+
+    passes = verbs.add_parser("passes", help="list the passes of a satellite over the station",
+                              description="Rise, culmination and set above the mask, and the trackable window "
+                              "(boresight within the tilt limit).")
+    _add_common(passes)
+    _add_orbit_options(passes)
+    passes.add_argument("--min-elevation", metavar="DEG", type=float, help="elevation mask, overrides the config's")
+    passes.add_argument("--days", metavar="N", type=float, default=1.0, help="length of the window (default 1)")
+    passes.set_defaults(run=run_passes)
+
+    tle = verbs.add_parser("tle", help="element-set tools").add_subparsers(dest="tle_verb", required=True,
+                                                                            metavar="ACTION")
+    synth = tle.add_parser("synth", help="write a synthetic TLE for a planned circular orbit")
+    synth.add_argument("--altitude-km", type=float, required=True, help="mean altitude above the equatorial radius")
+    synth.add_argument("--inclination-deg", type=float, required=True)
+    synth.add_argument("--epoch", required=True, metavar="ISO8601", help="epoch, e.g. 2026-12-14T00:00:00Z")
+    synth.add_argument("--raan-deg", type=float, default=0.0, help="right ascension of the ascending node")
+    synth.add_argument("--argument-of-latitude-deg", type=float, default=0.0, help="position along the orbit at epoch")
+    synth.add_argument("--eccentricity", type=float, default=0.0)
+    synth.add_argument("--bstar", type=float, default=0.0, help="SGP4 drag term (1/earth radii; default 0, no drag)")
+    synth.add_argument("--catalog-number", type=int, default=99999)
+    synth.add_argument("--name", default="SYNTHETIC", help="name line (default SYNTHETIC)")
+    synth.add_argument("--out", metavar="FILE", help="write to FILE instead of standard output")
+    synth.set_defaults(run=run_tle_synth)
     return parser
+
+
+def _add_orbit_options(parser):
+    parser.add_argument("--tle", metavar="FILE", help="TLE or OMM (JSON/CSV) file (default: orbit.tle_file, or the "
+                        "shipped synthetic CubeSat)")
+    parser.add_argument("--satellite", metavar="NAME|NUMBER", help="satellite name or catalogue number")
+    parser.add_argument("--station", metavar="LAT,LON,HEIGHT_M", help="station: degrees N, degrees E, metres (WGS84)")
+    parser.add_argument("--start", metavar="ISO8601|now", default="auto",
+                        help="start of the search (default: now, or the element set's epoch if now is beyond its "
+                        "validity)")
+    parser.add_argument("--allow-stale", action="store_true", help="use element sets older than orbit.max_age_days")
 
 
 def _load(args):
@@ -108,6 +143,126 @@ def run_tolerances(args, out):
         print(tolerance_text(report, table2()), file=out)
         if args.plot:
             print(f"\nFigure written to {args.plot}", file=out)
+    return 0
+
+
+def _station(args, config):
+    from dataclasses import replace
+
+    if not args.station:
+        return config.station
+    lat, lon, height = _floats(args.station, 3, "--station")
+    try:
+        return replace(config.station, name="command line", latitude_deg=lat, longitude_deg=lon, height_m=height)
+    except ConfigError as exc:
+        raise ConfigError(f"--station: {exc}") from None
+
+
+def _parse_time(text, name):
+    import datetime as dt
+
+    if text == "now":
+        return dt.datetime.now(dt.timezone.utc)
+    try:
+        value = dt.datetime.fromisoformat(text.replace("Z", "+00:00").replace("z", "+00:00"))
+    except ValueError:
+        raise ConfigError(f"{name}: not an ISO 8601 time (e.g. 2026-12-14T01:30:00Z): {text!r}") from None
+    if value.tzinfo is None:
+        value = value.replace(tzinfo=dt.timezone.utc)
+    return value.astimezone(dt.timezone.utc)
+
+
+def _element_sets(args, config):
+    from .elements import read_elements
+    from .paperdata import shipped_file
+
+    if args.tle:
+        return read_elements(args.tle)
+    if config.orbit.tle_file is not None:
+        return read_elements(config.orbit.tle_file)
+    from .elements import parse_elements
+
+    return parse_elements(shipped_file("cubesat-350km.tle").read_text(encoding="utf-8"), "cubesat-350km.tle (shipped)")
+
+
+def _chosen(args, config, element_sets, every_if_unnamed=False):
+    from .elements import select
+
+    wanted = args.satellite or config.orbit.satellite
+    if wanted is None and every_if_unnamed:
+        return element_sets
+    return [select(element_sets, wanted, element_sets[0].source)]
+
+
+def _start(args, config, element_set, notes):
+    """The start time: --start, or now unless now is beyond the element set's validity (then its epoch)."""
+    import datetime as dt
+
+    if args.start != "auto":
+        return _parse_time(args.start, "--start")
+    now = dt.datetime.now(dt.timezone.utc)
+    if abs(element_set.age_days(now)) <= config.orbit.max_age_days:
+        return now
+    notes.append(f"start: the epoch of {element_set.name or element_set.catalog_number} "
+                 f"({element_set.epoch_utc:%Y-%m-%dT%H:%M:%SZ}); now is {abs(element_set.age_days(now)):.0f} days "
+                 "from it (give --start to choose)")
+    return element_set.epoch_utc
+
+
+def run_passes(args, out):
+    import datetime as dt
+
+    from .elements import check_age
+    from .orbit import check_coverage, earth_orientation, load_ephemeris, satellite
+    from .passes import find_passes
+    from .render import dumps, passes_document, passes_text
+
+    config = _load(args)
+    station = _station(args, config)
+    if args.min_elevation is not None and not -5.0 <= args.min_elevation <= 89.0:
+        raise ConfigError(f"--min-elevation: must be within [-5, 89], got {args.min_elevation:g}")
+    if not 0.0 < args.days <= 31.0:
+        raise ConfigError(f"--days: must be within (0, 31], got {args.days:g}")
+    chosen = _chosen(args, config, _element_sets(args, config), every_if_unnamed=True)
+    notes = []
+    start = _start(args, config, chosen[0], notes)
+    end = start + dt.timedelta(days=args.days)
+    orientation = earth_orientation(config.finals_file)
+    check_coverage(orientation, start, end)
+    ephemeris = load_ephemeris()
+    found = []
+    for element_set in chosen:
+        warning = check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days,
+                            args.allow_stale)
+        if warning:
+            notes.append(warning)
+        sat = satellite(element_set, orientation.timescale)
+        found += find_passes(sat, element_set, station, orientation, ephemeris, start, end, config.pointing,
+                             config.beta_max_rad, args.min_elevation)
+    found.sort(key=lambda p: p.rise_utc)
+    mask = station.elevation_mask_deg if args.min_elevation is None else args.min_elevation
+    if args.json:
+        print(dumps(passes_document(found, station, start, end, mask, orientation.source, notes)), file=out)
+    else:
+        for note in notes:
+            print(f"note: {note}", file=sys.stderr)
+        print(passes_text(found, station, start, end, mask, config.beta_max_rad), file=out)
+    return 0
+
+
+def run_tle_synth(args, out):
+    from .atomic import atomic_path
+    from .elements import synthesize_tle
+
+    epoch = _parse_time(args.epoch, "--epoch")
+    line1, line2 = synthesize_tle(args.altitude_km, args.inclination_deg, epoch, args.raan_deg,
+                                  args.argument_of_latitude_deg, args.eccentricity, args.catalog_number, args.bstar)
+    text = f"{args.name}\n{line1}\n{line2}\n"
+    if args.out:
+        with atomic_path(args.out) as temporary:
+            temporary.write_text(text, encoding="utf-8")
+    else:
+        out.write(text)
     return 0
 
 

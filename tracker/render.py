@@ -181,3 +181,69 @@ def _at(where):
 
 def _fmt(value, spec=".4f"):
     return "inf" if value is None else format(value, spec)
+
+
+# --- tracker passes -----------------------------------------------------------------------------
+
+def iso_utc(when):
+    """Return an aware datetime as ISO 8601 UTC with milliseconds and a ``Z``; None stays None."""
+    if when is None:
+        return None
+    return when.astimezone(__import__("datetime").timezone.utc).strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z"
+
+
+def pass_record(number, p):
+    """Return one pass as the ``--json`` record of ``tracker passes``."""
+    return {
+        "pass": number,
+        "satellite": p.satellite,
+        "catalog_number": p.catalog_number,
+        "rise_utc": iso_utc(p.rise_utc),
+        "culmination_utc": iso_utc(p.culmination_utc),
+        "set_utc": iso_utc(p.set_utc),
+        "duration_s": round(p.duration_s, 3),
+        "max_elevation_deg": round(p.max_elevation_deg, 4),
+        "trackable_start_utc": iso_utc(p.trackable_start_utc),
+        "trackable_end_utc": iso_utc(p.trackable_end_utc),
+        "trackable_duration_s": (round((p.trackable_end_utc - p.trackable_start_utc).total_seconds(), 3)
+                                 if p.trackable else 0.0),
+        "min_sun_separation_deg": round(p.min_sun_separation_deg, 4),
+        "sunlit_fraction": round(p.sunlit_fraction, 4),
+        "station_sun_elevation_deg": round(p.station_sun_elevation_deg, 4),
+        "tle_age_days": round(p.tle_age_days, 4),
+    }
+
+
+def passes_document(passes, station, start, end, mask_deg, earth_orientation, notes):
+    """Return the ``--json`` document of ``tracker passes``."""
+    return {
+        "station": {"name": station.name, "latitude_deg": station.latitude_deg, "longitude_deg": station.longitude_deg,
+                    "height_m": station.height_m},
+        "window": {"start_utc": iso_utc(start), "end_utc": iso_utc(end)},
+        "elevation_mask_deg": mask_deg,
+        "earth_orientation": earth_orientation,
+        "notes": notes,
+        "passes": [pass_record(n, p) for n, p in enumerate(passes, start=1)],
+    }
+
+
+def passes_text(passes, station, start, end, mask_deg, beta_max_rad):
+    """Return the readable table of ``tracker passes``."""
+    head = (f"Passes over {station.name} ({station.latitude_deg:.4f} N, {station.longitude_deg:.4f} E, "
+            f"{station.height_m:.0f} m) from {iso_utc(start)} to {iso_utc(end)}, above {mask_deg:g} deg.")
+    if not passes:
+        return head + "\nNo pass in this window."
+    rows = []
+    for n, p in enumerate(passes, start=1):
+        track = "-"
+        if p.trackable:
+            track = (f"{p.trackable_start_utc:%H:%M:%S}-{p.trackable_end_utc:%H:%M:%S} "
+                     f"({(p.trackable_end_utc - p.trackable_start_utc).total_seconds():.0f} s)")
+        rows.append([n, p.satellite, f"{p.rise_utc:%Y-%m-%d %H:%M:%S}", f"{p.culmination_utc:%H:%M:%S}",
+                     f"{p.set_utc:%H:%M:%S}", f"{p.max_elevation_deg:.1f}", f"{p.duration_s:.0f}", track,
+                     f"{p.min_sun_separation_deg:.1f}", f"{100 * p.sunlit_fraction:.0f}",
+                     f"{p.station_sun_elevation_deg:.1f}", f"{p.tle_age_days:+.2f}"])
+    legend = (f"Trackable: boresight within the tilt limit beta <= {math.degrees(beta_max_rad):g} deg. "
+              "Times UTC. Sun: min boresight-Sun angle over the pass, and the Sun's elevation at culmination.")
+    return "\n".join([head, table(["#", "satellite", "rise", "culm.", "set", "max el", "dur [s]", "trackable",
+                                   "sun sep", "sunlit %", "sun el", "TLE age [d]"], rows, "rlllllrlrrrr"), legend])

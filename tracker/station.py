@@ -91,3 +91,39 @@ def azimuth_elevation_deg(enu):
     az = np.degrees(np.arctan2(enu[..., 0], enu[..., 1])) % 360.0
     el = np.degrees(np.arctan2(enu[..., 2], np.hypot(enu[..., 0], enu[..., 1])))
     return az, el
+
+
+WGS84_A_M = 6_378_137.0
+WGS84_F = 1.0 / 298.257223563
+_E2 = WGS84_F * (2.0 - WGS84_F)
+
+
+def itrs_from_geodetic_m(latitude_deg, longitude_deg, height_m):
+    """Return the ITRS (ECEF) position in metres of WGS84 geodetic coordinates, shape ``(..., 3)``."""
+    lat, lon = np.radians(latitude_deg), np.radians(longitude_deg)
+    n = WGS84_A_M / np.sqrt(1.0 - _E2 * np.sin(lat) ** 2)
+    return np.stack([(n + height_m) * np.cos(lat) * np.cos(lon), (n + height_m) * np.cos(lat) * np.sin(lon),
+                     (n * (1.0 - _E2) + height_m) * np.sin(lat)], -1)
+
+
+def geodetic_from_itrs(xyz_m):
+    """Return WGS84 ``(latitude_deg, longitude_deg, height_m)`` of ITRS positions ``(..., 3)`` in metres.
+
+    Fixed-point iteration on the latitude (converges to < 1e-12 rad in a few steps for any point
+    above the Earth's centre region).
+
+    >>> lat, lon, h = geodetic_from_itrs(itrs_from_geodetic_m(31.0, -115.5, 2800.0))
+    >>> round(float(lat), 9), round(float(lon), 9), round(float(h), 6)
+    (31.0, -115.5, 2800.0)
+    """
+    xyz = np.asarray(xyz_m, dtype=float)
+    x, y, z = xyz[..., 0], xyz[..., 1], xyz[..., 2]
+    p = np.hypot(x, y)
+    lat = np.arctan2(z, p * (1.0 - _E2))
+    for _ in range(6):
+        n = WGS84_A_M / np.sqrt(1.0 - _E2 * np.sin(lat) ** 2)
+        height = p / np.cos(lat) - n
+        lat = np.arctan2(z, p * (1.0 - _E2 * n / (n + height)))
+    n = WGS84_A_M / np.sqrt(1.0 - _E2 * np.sin(lat) ** 2)
+    height = p / np.cos(lat) - n
+    return np.degrees(lat), np.degrees(np.arctan2(y, x)), height

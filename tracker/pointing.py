@@ -1,0 +1,102 @@
+"""Pointing per sample: topocentric angles, the point-ahead of eq. (1) and its exact counterpart, and
+the commanded boresight as platform angles alpha/beta (eq. 19).
+
+Pure numpy over a :class:`~tracker.orbit.Geometry`; no Skyfield time or frame work happens here.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .constants import C_M_PER_S
+from .functions import angle_between_rad, unit
+from .orientation import angles_from_direction
+from .station import azimuth_elevation_deg
+
+
+@dataclass(frozen=True)
+class Pointing:
+    """Per-sample pointing, each array with time on axis 0."""
+
+    azimuth_deg: np.ndarray  # geometric, as Skyfield's altaz(): no light time, no refraction
+    elevation_deg: np.ndarray
+    elevation_refracted_deg: np.ndarray  # the geometric elevation as the atmosphere shows it
+    range_m: np.ndarray
+    range_rate_m_s: np.ndarray
+    v_perp_m_s: np.ndarray  # inertial relative velocity across the line of sight
+    point_ahead_rad: np.ndarray  # eq. (1): 2 v_perp / c
+    point_ahead_exact_rad: np.ndarray  # angle between transmit and receive directions (light time)
+    point_ahead_direction_enu: np.ndarray  # (N, 3) unit: from the received toward the transmit direction
+    commanded_enu: np.ndarray  # (N, 3) unit boresight commanded (transmit or receive, maybe refracted)
+    commanded_base: np.ndarray  # (N, 3) the same in the hexapod base frame
+    alpha_rad: np.ndarray
+    beta_rad: np.ndarray
+    sun_separation_rad: np.ndarray  # boresight - Sun angle
+    sun_elevation_deg: np.ndarray
+    sunlit: np.ndarray  # bool
+
+
+def point_ahead_eq1_rad(v_perp_m_s):
+    """Return the point-ahead angle of eq. (1), ``theta = 2 v / c``, in radians.
+
+    The paper writes the relative speed v_rel; only the component of the relative velocity
+    perpendicular to the line of sight turns the beam (ERRATA 7), so this takes ``v_perp``: the
+    inertial velocity of the satellite relative to the station, across the line of sight. The
+    ``2 arctan`` of eq. (1) differs from ``2 v / c`` by ~1e-13 rad here.
+
+    >>> round(float(point_ahead_eq1_rad(7.5e3)) * 1e6, 3)
+    50.034
+    """
+    return 2.0 * np.asarray(v_perp_m_s, dtype=float) / C_M_PER_S
+
+
+def refract_direction(direction_enu, weather):
+    """Return unit ENU directions raised by atmospheric refraction (Skyfield's ``refract`` model)."""
+    from skyfield.earthlib import refract
+
+    d = unit(direction_enu)
+    az, el = azimuth_elevation_deg(d)
+    el_apparent = np.radians(refract(el, weather.temperature_c, weather.pressure_mbar))
+    az = np.radians(az)
+    return np.stack([np.cos(el_apparent) * np.sin(az), np.cos(el_apparent) * np.cos(az), np.sin(el_apparent)], -1)
+
+
+def pointing(geometry, station, command="transmit", refraction=True):
+    """Return the :class:`Pointing` of a :class:`~tracker.orbit.Geometry` for a station.
+
+    ``command``: ``"transmit"`` (the point-ahead direction the uplink needs) or ``"receive"`` (where the
+    telescope sees the satellite). With ``refraction`` the commanded direction is raised by the
+    refraction of the station's weather (or a standard atmosphere).
+    """
+    from skyfield.earthlib import refract
+
+    weather = station.refraction_weather()
+    rho = geometry.position_enu_m
+    range_m = np.linalg.norm(rho, axis=1)
+    los = rho / range_m[:, None]
+    az, el = azimuth_elevation_deg(rho)
+    v = geometry.relative_velocity_m_s
+    v_perp = np.linalg.norm(v - np.einsum("ni,ni->n", v, los)[:, None] * los, axis=1)
+    chosen = geometry.transmit_enu if command == "transmit" else geometry.receive_enu
+    commanded = refract_direction(chosen, weather) if refraction else unit(chosen)
+    base = commanded @ station.base_from_enu().T
+    alpha, beta = angles_from_direction(base)
+    _, sun_el = azimuth_elevation_deg(geometry.sun_enu)
+    return Pointing(
+        azimuth_deg=az,
+        elevation_deg=el,
+        elevation_refracted_deg=refract(el, weather.temperature_c, weather.pressure_mbar),
+        range_m=range_m,
+        range_rate_m_s=np.einsum("ni,ni->n", rho, geometry.velocity_enu_m_s) / range_m,
+        v_perp_m_s=v_perp,
+        point_ahead_rad=point_ahead_eq1_rad(v_perp),
+        point_ahead_exact_rad=angle_between_rad(geometry.transmit_enu, geometry.receive_enu),
+        point_ahead_direction_enu=unit(geometry.transmit_enu - geometry.receive_enu),
+        commanded_enu=commanded,
+        commanded_base=base,
+        alpha_rad=alpha,
+        beta_rad=beta,
+        sun_separation_rad=angle_between_rad(commanded, geometry.sun_enu),
+        sun_elevation_deg=sun_el,
+        sunlit=geometry.shadow_margin_m > 0.0,
+    )
