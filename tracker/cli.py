@@ -6,6 +6,7 @@ and exit status 2; limit violations with ``--strict`` give exit status 1.
 
 import argparse
 import math
+import re
 import sys
 
 from . import __version__
@@ -22,6 +23,14 @@ def _floats(text, count, name):
     return values
 
 
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser that takes ``-33.9,18.4,10`` (a negative first number) as a value, not an option."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\d+$|^-\d*\.\d+$|^-\d*\.?\d*(e-?\d+)?(,-?\d*\.?\d*(e-?\d+)?)+$")
+
+
 def _add_common(parser):
     parser.add_argument("--config", metavar="FILE", help="TOML configuration (default: the shipped one)")
     parser.add_argument("--orientation", choices=["paper", "tilt"],
@@ -30,7 +39,7 @@ def _add_common(parser):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(prog="tracker", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="tracker", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"tracker {__version__}")
     verbs = parser.add_subparsers(dest="verb", required=True, metavar="COMMAND")
 
@@ -47,8 +56,7 @@ def build_parser():
                      help="also search over (alpha, beta, x, y, z) within --x-range/--y-range/--z-range")
     for axis, default in (("x", "-0.05,0.05"), ("y", "-0.05,0.05"), ("z", "0.40,0.50")):
         tol.add_argument(f"--{axis}-range", metavar="MIN,MAX", default=default,
-                         help=f"{axis} range in metres for --search (default {default}; write a negative MIN as "
-                         f"--{axis}-range={default})")
+                         help=f"{axis} range in metres for --search (default {default})")
     tol.add_argument("--plot", metavar="FILE.png", help="write Figure 7 and the pointing/conditioning maps")
     tol.set_defaults(run=run_tolerances)
 

@@ -25,22 +25,22 @@ _LINE1_FIELDS = [
     ((3, 7), r"[0-9A-HJ-NP-Z ][0-9]{4}", "catalogue number"),
     ((8, 8), r"[UCS ]", "classification"),
     ((19, 20), r"[0-9]{2}", "epoch year"),
-    ((21, 32), r"[ 0-9]{3}\.[0-9]{8}", "epoch day"),
+    ((21, 32), r" *[0-9]+\.[0-9]{8}", "epoch day"),
     ((34, 43), r"[ +-]\.[0-9]{8}|[ +-]0\.[0-9]{7}", "first derivative of mean motion"),
     ((45, 52), r"[ +-][0-9]{5}[+-][0-9]", "second derivative of mean motion"),
     ((54, 61), r"[ +-][0-9]{5}[+-][0-9]", "BSTAR drag term"),
     ((63, 63), r"[0-9 ]", "ephemeris type"),
-    ((65, 68), r"[ 0-9]{3}[0-9]|[ 0-9]{4}", "element set number"),
+    ((65, 68), r" *[0-9]*", "element set number"),
 ]
 _LINE2_FIELDS = [
     ((3, 7), r"[0-9A-HJ-NP-Z ][0-9]{4}", "catalogue number"),
-    ((9, 16), r"[ 0-9]{3}\.[0-9]{4}", "inclination"),
-    ((18, 25), r"[ 0-9]{3}\.[0-9]{4}", "right ascension of the ascending node"),
+    ((9, 16), r" *[0-9]+\.[0-9]{4}", "inclination"),
+    ((18, 25), r" *[0-9]+\.[0-9]{4}", "right ascension of the ascending node"),
     ((27, 33), r"[0-9]{7}", "eccentricity"),
-    ((35, 42), r"[ 0-9]{3}\.[0-9]{4}", "argument of perigee"),
-    ((44, 51), r"[ 0-9]{3}\.[0-9]{4}", "mean anomaly"),
-    ((53, 63), r"[ 0-9]{2}\.[0-9]{8}", "mean motion"),
-    ((64, 68), r"[ 0-9]{5}", "revolution number"),
+    ((35, 42), r" *[0-9]+\.[0-9]{4}", "argument of perigee"),
+    ((44, 51), r" *[0-9]+\.[0-9]{4}", "mean anomaly"),
+    ((53, 63), r" *[0-9]+\.[0-9]{8}", "mean motion"),
+    ((64, 68), r" *[0-9]*", "revolution number"),
 ]
 _BLANKS = {1: (2, 9, 18, 33, 44, 53, 62, 64), 2: (2, 8, 17, 26, 34, 43, 52)}
 
@@ -147,7 +147,8 @@ def parse_tle(text, source):
     while i < len(lines):
         number, line = lines[i]
         name, name_line = "", number
-        if not re.match(r"^[12] ", line) and not (len(line) == 69 and line[0] in "12"):
+        looks_like_line1 = len(line) == 69 and i + 1 < len(lines) and lines[i + 1][1].startswith("2")
+        if not re.match(r"^[12] ", line) and not (len(line) == 69 and line[0] in "12") and not looks_like_line1:
             name = line[2:].strip() if line.startswith("0 ") else line.strip()
             i += 1
             if i >= len(lines):
@@ -158,8 +159,12 @@ def parse_tle(text, source):
         if line[0] != "1":
             raise ElementsError(f"{source}:{number}: expected TLE line 1, got {line[:20]!r}")
         validate_tle_line(line, 1, f"{source}:{number}")
-        if i + 1 >= len(lines) or not lines[i + 1][1].startswith("2"):
+        if i + 1 >= len(lines):
             raise ElementsError(f"{source}:{number}: TLE line 1 is not followed by a line 2")
+        if not lines[i + 1][1].startswith("2"):
+            number2, line2 = lines[i + 1]
+            raise ElementsError(f"{source}:{number2}: expected TLE line 2 after line 1 (line {number}), "
+                                f"got {line2[:20]!r}")
         number2, line2 = lines[i + 1]
         validate_tle_line(line2, 2, f"{source}:{number2}")
         if line[2:7] != line2[2:7]:
@@ -340,7 +345,7 @@ def synthesize_tle(altitude_km, inclination_deg, epoch_utc, raan_deg=0.0, argume
 
     The mean motion is the SGP4 (Kozai) mean motion whose propagated orbit has an orbit-averaged
     radius of ``6378.137 km + altitude_km`` (found by secant iteration on python-sgp4, WGS-72
-    constants as SGP4 uses): a Keplerian ``n = sqrt(mu / a^3)`` would be ~10 km off because of J2.
+    constants as SGP4 uses); a Keplerian ``n = sqrt(mu / a^3)`` would put it ~0.3 km off (J2).
     The argument of perigee is 0 and the mean anomaly is the argument of latitude. The epoch is
     rounded to the TLE's 1e-8 day. Checksums are computed; the lines pass :func:`validate_tle_line`.
     """

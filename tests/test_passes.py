@@ -1,0 +1,156 @@
+"""Pass prediction against a brute-force sampled search, and the `tracker passes` command."""
+
+import datetime as dt
+import json
+
+import numpy as np
+import pytest
+
+from helpers import SAMPLE_EPOCH, tle_text
+from tracker.cli import main
+from tracker.config import load_config
+from tracker.elements import parse_elements
+from tracker.orbit import builtin_earth_orientation, load_ephemeris, sample_geometry, satellite
+from tracker.passes import find_passes
+from tracker.pointing import pointing
+from tracker.paperdata import shipped_file
+from tracker.station import azimuth_elevation_deg
+
+
+@pytest.fixture(scope="module")
+def day_of_passes():
+    config = load_config()
+    orientation = builtin_earth_orientation()
+    ephemeris = load_ephemeris()
+    e = parse_elements(shipped_file("cubesat-350km.tle").read_text(), "sample")[0]
+    sat = satellite(e, orientation.timescale)
+    end = SAMPLE_EPOCH + dt.timedelta(days=1)
+    found = find_passes(sat, e, config.station, orientation, ephemeris, SAMPLE_EPOCH, end, config.pointing,
+                        config.beta_max_rad)
+    return config, orientation, ephemeris, sat, found
+
+
+def test_pass_times_match_a_brute_force_search(day_of_passes):
+    config, orientation, ephemeris, sat, found = day_of_passes
+    def elevation(offsets):
+        g = sample_geometry(sat, config.station, orientation, ephemeris, SAMPLE_EPOCH, offsets)
+        return azimuth_elevation_deg(g.position_enu_m)[1]
+
+    # every second of the day, then every 10 ms around each crossing and each maximum
+    offsets = np.arange(0.0, 86400.0, 1.0)
+    above = elevation(offsets) > config.station.elevation_mask_deg
+    edges = np.flatnonzero(np.diff(above.astype(int)))
+    assert len(found) == len(edges) // 2 >= 2
+    for p, rise_edge, set_edge in zip(found, edges[::2], edges[1::2]):
+        fine = np.arange(offsets[rise_edge], offsets[rise_edge] + 1.0, 0.01)
+        rise = fine[np.argmax(elevation(fine) > config.station.elevation_mask_deg)]
+        fine = np.arange(offsets[set_edge], offsets[set_edge] + 1.0, 0.01)
+        set_ = fine[np.argmax(elevation(fine) <= config.station.elevation_mask_deg)]
+        assert (p.rise_utc - SAMPLE_EPOCH).total_seconds() == pytest.approx(rise, abs=0.011)
+        assert (p.set_utc - SAMPLE_EPOCH).total_seconds() == pytest.approx(set_, abs=0.011)
+        coarse = np.arange(rise, set_, 1.0)
+        top = coarse[np.argmax(elevation(coarse))]
+        fine = np.arange(top - 1.0, top + 1.0, 0.01)
+        el = elevation(fine)
+        assert p.max_elevation_deg >= el.max() - 1e-6
+        assert p.max_elevation_deg == pytest.approx(el.max(), abs=1e-3)
+        assert (p.culmination_utc - SAMPLE_EPOCH).total_seconds() == pytest.approx(fine[np.argmax(el)], abs=0.011)
+
+
+def test_trackable_window_matches_sampled_tilt(day_of_passes):
+    config, orientation, ephemeris, sat, found = day_of_passes
+    trackable = [p for p in found if p.trackable]
+    assert trackable, "the sample TLE has high passes over the shipped station"
+    for p in trackable:
+        start = (p.trackable_start_utc - SAMPLE_EPOCH).total_seconds()
+        end = (p.trackable_end_utc - SAMPLE_EPOCH).total_seconds()
+        offsets = np.arange(start - 5.0, end + 5.0, 0.01)
+        ptg = pointing(sample_geometry(sat, config.station, orientation, ephemeris, SAMPLE_EPOCH, offsets),
+                       config.station)
+        inside = np.abs(ptg.beta_rad) <= config.beta_max_rad
+        assert offsets[inside][0] == pytest.approx(start, abs=0.011)
+        assert offsets[inside][-1] == pytest.approx(end, abs=0.011)
+        # with an upright mount the tilt limit of 40 deg is an elevation of ~50 deg
+        assert 49.9 < ptg.elevation_deg[inside].min() < 50.1
+
+
+def test_first_sample_pass_is_the_documented_one(day_of_passes):
+    first = day_of_passes[-1][0]
+    assert first.rise_utc.strftime("%Y-%m-%dT%H:%M") == "2026-12-14T01:39"
+    assert 80.0 < first.max_elevation_deg < 81.0
+    assert 0.0 < first.sunlit_fraction <= 1.0
+    assert first.station_sun_elevation_deg < -6.0  # twilight or darker
+    assert abs(first.tle_age_days) < 0.1
+
+
+def run(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code, out, err
+
+
+def test_passes_json_contract(capsys):
+    code, out, _ = run(capsys, "passes", "--start", "2026-12-14T00:00:00Z", "--days", "0.5", "--json")
+    assert code == 0
+    doc = json.loads(out)
+    assert len(doc["passes"]) >= 1
+    for p in doc["passes"]:
+        for key in ("satellite", "rise_utc", "culmination_utc", "set_utc", "max_elevation_deg", "trackable_start_utc",
+                    "trackable_end_utc", "min_sun_separation_deg", "sunlit_fraction", "station_sun_elevation_deg",
+                    "tle_age_days"):
+            assert key in p
+        assert p["rise_utc"].endswith("Z") and p["rise_utc"] < p["culmination_utc"] < p["set_utc"]
+        dt.datetime.fromisoformat(p["rise_utc"].replace("Z", "+00:00"))
+        if p["max_elevation_deg"] < 49.0:
+            assert p["trackable_start_utc"] is None and p["trackable_end_utc"] is None
+
+
+def test_min_elevation_and_station_override(capsys):
+    _, out, _ = run(capsys, "passes", "--start", "2026-12-14T00:00:00Z", "--json", "--min-elevation", "30")
+    high = json.loads(out)["passes"]
+    _, out, _ = run(capsys, "passes", "--start", "2026-12-14T00:00:00Z", "--json")
+    low = json.loads(out)["passes"]
+    assert all(p["max_elevation_deg"] > 30 for p in high) and len(high) <= len(low)
+    # a station at the south pole never sees a 51.6 deg orbit
+    code, out, _ = run(capsys, "passes", "--start", "2026-12-14T00:00:00Z", "--station", "-89.9,0,0")
+    assert code == 0 and "No pass in this window." in out
+
+
+def test_all_satellites_of_a_file_by_default(capsys):
+    code, out, _ = run(capsys, "passes", "--tle", str(shipped_file("multi-satellite.tle")), "--start",
+                       "2026-12-14T00:00:00Z", "--json")
+    names = {p["satellite"] for p in json.loads(out)["passes"]}
+    assert code == 0 and len(names) >= 2
+
+
+@pytest.mark.parametrize("setup, args, message", [
+    (lambda d: (d / "bad.tle").write_text(tle_text().replace(tle_text().splitlines()[1],
+                                                                tle_text().splitlines()[1][:-1] + "0")),
+     ["--tle", "{d}/bad.tle"], "bad.tle:2: TLE line 1 checksum is 0"),
+    (lambda d: (d / "short.tle").write_text("\n".join(l[:50] for l in tle_text().splitlines())),
+     ["--tle", "{d}/short.tle"], "short.tle:2: TLE line 1 has 50 characters, expected 69"),
+    (lambda d: None, ["--satellite", "HUBBLE"], "no satellite 'HUBBLE'"),
+    (lambda d: (d / "site.toml").write_text("[station]\nlatitude_deg = 31.0\nheight_m = 1.0\n"),
+     ["--config", "{d}/site.toml"], "site.toml:1: station.longitude_deg: missing (required)"),
+    (lambda d: (d / "site.toml").write_text("[station]\nlatitude_deg = 91.0\nlongitude_deg = 0.0\nheight_m = 1.0\n"),
+     ["--config", "{d}/site.toml"], "site.toml:2: station.latitude_deg: must be within [-90, 90], got 91"),
+    (lambda d: None, ["--station", "95,0,0"], "--station: latitude_deg: must be within [-90, 90], got 95"),
+    (lambda d: None, ["--start", "2027-02-01T00:00:00Z"], "beyond the 14-day limit; get a fresh one, or pass --allow-stale"),
+    (lambda d: None, ["--start", "yesterday"], "--start: not an ISO 8601 time"),
+])
+def test_bad_input_paths(capsys, tmp_path, setup, args, message):
+    setup(tmp_path)
+    args = [a.replace("{d}", str(tmp_path)) for a in args]
+    if "--start" not in args:
+        args += ["--start", "2026-12-14T00:00:00Z"]
+    code, out, err = run(capsys, "passes", *args)
+    assert code == 2
+    assert message in err
+    assert err.startswith("tracker: error: ") and err.count("\n") == 1
+
+
+def test_stale_allowed_with_flag(capsys):
+    code, out, err = run(capsys, "passes", "--start", "2027-02-01T00:00:00Z", "--allow-stale", "--json")
+    assert code == 0
+    assert any("days from the pass" in n for n in json.loads(out)["notes"])
