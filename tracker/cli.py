@@ -69,6 +69,29 @@ def build_parser():
     passes.add_argument("--days", metavar="N", type=float, default=1.0, help="length of the window (default 1)")
     passes.set_defaults(run=run_passes)
 
+    plan = verbs.add_parser("plan", help="plan one pass: leg trajectory with error envelopes -> MCAP",
+                            description="Plan a pass: the commanded leg trajectory over its trackable window, "
+                            "with error envelopes and limit checks, written to an MCAP file.")
+    _add_common(plan)
+    _add_orbit_options(plan)
+    plan.add_argument("--pass", dest="pass_number", metavar="N", type=int,
+                      help="plan pass N of 'tracker passes' (same --start and --days) instead of the first "
+                      "trackable one; not with an explicit --start")
+    plan.add_argument("--days", metavar="N", type=float, default=1.0, help="window for --pass (default 1)")
+    plan.add_argument("--rate", metavar="HZ", type=float, help="trajectory samples per second (default plan.rate_hz)")
+    plan.add_argument("--out", metavar="FILE", default="pass.mcap", help="MCAP file to write (default pass.mcap)")
+    plan.add_argument("--strict", action="store_true", help="exit with status 1 when any limit is violated")
+    plan.add_argument("--plain-writer", action="store_true", help=argparse.SUPPRESS)  # reference path, benchmarks
+    plan.add_argument("--no-interpolation", action="store_true", help=argparse.SUPPRESS)
+    plan.set_defaults(run=run_plan)
+
+    export = verbs.add_parser("export", help="export a recorded trajectory for a controller",
+                              description="Write the setpoints of a tracker plan recording as CSV.")
+    export.add_argument("recording", metavar="PASS.mcap")
+    export.add_argument("--csv", metavar="FILE", required=True, help="CSV file to write")
+    export.add_argument("--rate", metavar="HZ", type=float, help="resample to this rate (default: as recorded)")
+    export.set_defaults(run=run_export)
+
     tle = verbs.add_parser("tle", help="element-set tools").add_subparsers(dest="tle_verb", required=True,
                                                                             metavar="ACTION")
     synth = tle.add_parser("synth", help="write a synthetic TLE for a planned circular orbit")
@@ -255,6 +278,141 @@ def run_passes(args, out):
         for note in notes:
             print(f"note: {note}", file=sys.stderr)
         print(passes_text(found, station, start, end, mask, config.beta_max_rad), file=out)
+    return 0
+
+
+class _Progress:
+    """A progress bar on stderr, only when stderr is a terminal and the work takes more than a moment."""
+
+    def __init__(self, label):
+        import time
+
+        self.label = label
+        self.started = time.monotonic()
+        self.shown = False
+        self.enabled = sys.stderr.isatty()
+
+    def __call__(self, fraction):
+        import time
+
+        if not self.enabled or (not self.shown and time.monotonic() - self.started < 0.7):
+            return
+        self.shown = True
+        width = 30
+        filled = int(round(width * min(max(fraction, 0.0), 1.0)))
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {100 * fraction:5.1f} %")
+        sys.stderr.flush()
+
+    def done(self):
+        if self.shown:
+            sys.stderr.write("\r" + " " * (len(self.label) + 45) + "\r")
+            sys.stderr.flush()
+
+
+def _find_pass(args, config, element_set, sat, station, orientation, ephemeris, notes):
+    """The pass to plan: --pass N of the window, or the first trackable one from --start."""
+    import datetime as dt
+
+    from .elements import check_age
+    from .errors import PassError
+    from .orbit import check_coverage
+    from .passes import find_passes
+
+    if args.pass_number is not None and args.start != "auto":
+        raise ConfigError("--pass and --start: give one or the other (--pass N counts from the default start)")
+    start = _start(args, config, element_set, notes)
+    warning = check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days, args.allow_stale)
+    if args.pass_number is not None:
+        if not 0.0 < args.days <= 31.0:
+            raise ConfigError(f"--days: must be within (0, 31], got {args.days:g}")
+        if args.pass_number < 1:
+            raise ConfigError(f"--pass: must be >= 1, got {args.pass_number}")
+        end = start + dt.timedelta(days=args.days)
+        check_coverage(orientation, start, end)
+        found = find_passes(sat, element_set, station, orientation, ephemeris, start, end, config.pointing,
+                            config.beta_max_rad)
+        if args.pass_number > len(found):
+            raise PassError(f"no pass {args.pass_number}: {len(found)} pass(es) from {start:%Y-%m-%dT%H:%M:%SZ} in "
+                            f"{args.days:g} day(s) (see tracker passes)")
+        chosen = found[args.pass_number - 1]
+    else:
+        validity_end = element_set.epoch_utc + dt.timedelta(days=config.orbit.max_age_days)
+        if args.allow_stale:
+            validity_end = max(validity_end, start + dt.timedelta(days=config.orbit.max_age_days))
+        chosen = None
+        window_start = start
+        while window_start < validity_end and chosen is None:
+            window_end = min(window_start + dt.timedelta(days=1), validity_end)
+            check_coverage(orientation, window_start, window_end)
+            for candidate in find_passes(sat, element_set, station, orientation, ephemeris, window_start, window_end,
+                                         config.pointing, config.beta_max_rad):
+                if candidate.trackable and candidate.trackable_end_utc > start:
+                    chosen = candidate
+                    break
+            window_start = window_end
+        if chosen is None:
+            raise PassError(f"no pass of {element_set.name or element_set.catalog_number} enters the workspace between "
+                            f"{start:%Y-%m-%dT%H:%M:%SZ} and the end of the element set's validity "
+                            f"{validity_end:%Y-%m-%dT%H:%M:%SZ}")
+    if warning:
+        notes.append(warning)
+    age_warning = check_age(element_set, chosen.culmination_utc, config.orbit.warn_age_days, config.orbit.max_age_days,
+                            True)
+    if age_warning and age_warning not in notes and not warning:
+        notes.append(age_warning)
+    return chosen
+
+
+def run_plan(args, out):
+    from dataclasses import replace
+    import os
+
+    from .orbit import earth_orientation, load_ephemeris, satellite
+    from .plan import plan_pass, summarize
+    from .recording import write_plan
+    from .render import dumps, plan_text
+
+    config = _load(args)
+    station = _station(args, config)
+    rate = args.rate if args.rate is not None else config.plan.rate_hz
+    if not (0.0 < rate <= 10_000.0) or not math.isfinite(rate):
+        raise ConfigError(f"--rate: must be within (0, 10000] Hz, got {rate:g}")
+    convention = _orientation(args, config)
+    element_set = _chosen(args, config, _element_sets(args, config))[0]
+    orientation = earth_orientation(config.finals_file)
+    ephemeris = load_ephemeris()
+    sat = satellite(element_set, orientation.timescale)
+    notes = []
+    chosen = _find_pass(args, config, element_set, sat, station, orientation, ephemeris, notes)
+    progress = _Progress("planning")
+    try:
+        plan = plan_pass(sat, element_set, station, orientation, ephemeris, chosen, config, convention, rate,
+                         config.plan.geometry_rate_hz, interpolate=not args.no_interpolation, progress=progress)
+        plan = replace(plan, warnings=list(notes))
+        summary = summarize(plan, config, station, element_set)
+        counts = write_plan(plan, config, station, element_set, orientation, summary, args.out,
+                            plain=args.plain_writer)
+    finally:
+        progress.done()
+    size = os.path.getsize(args.out)
+    if args.json:
+        document = dict(summary)
+        document["output"] = {"path": str(args.out), "bytes": size, "messages": counts}
+        document["earth_orientation"] = orientation.source
+        print(dumps(document), file=out)
+    else:
+        print(plan_text(summary, config, station, args.out, size, counts), file=out)
+    return 1 if (args.strict and summary["violation_count"]) else 0
+
+
+def run_export(args, out):
+    from .export import read_trajectory, write_csv
+
+    if args.rate is not None and not (0.0 < args.rate <= 100_000.0 and math.isfinite(args.rate)):
+        raise ConfigError(f"--rate: must be within (0, 100000] Hz, got {args.rate:g}")
+    trajectory = read_trajectory(args.recording)
+    rows = write_csv(trajectory, args.csv, args.rate)
+    print(f"{rows} setpoints written to {args.csv}", file=out)
     return 0
 
 

@@ -57,6 +57,7 @@ class PlanSettings:
     rate_hz: float = 50.0
     geometry_step_s: float = 1.0
     scene_rate_hz: float = 10.0
+    geometry_rate_hz: float = 10.0
 
 
 @dataclass(frozen=True)
@@ -338,6 +339,7 @@ def _build(root, source, text, base_dir):
         rate_hz=pl.number("rate_hz", 50.0, 0.0, 10_000.0, open_low=True),
         geometry_step_s=pl.number("geometry_step_s", 1.0, 0.0, 10.0, open_low=True),
         scene_rate_hz=pl.number("scene_rate_hz", 10.0, 0.0, 100.0, open_low=True),
+        geometry_rate_hz=pl.number("geometry_rate_hz", 10.0, 0.0, 1000.0, open_low=True),
     )
     pl.finish()
 

@@ -105,3 +105,36 @@ def perpendicular_basis(n):
     e1 = unit(np.cross(n, ref))
     e2 = np.cross(n, e1)
     return e1, e2
+
+
+def quaternion_from_matrix(rotation):
+    """Return unit quaternions ``(..., 4)`` as ``(x, y, z, w)`` of rotation matrices ``(..., 3, 3)``.
+
+    Shepperd's method, branch per element on the largest of ``w, x, y, z`` for accuracy; ``w >= 0``.
+
+    >>> np.round(quaternion_from_matrix(rot_z(np.pi / 2)), 12).tolist()
+    [0.0, 0.0, 0.707106781187, 0.707106781187]
+    """
+    m = np.asarray(rotation, dtype=float)
+    t = np.stack([m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2], m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], -1)
+    case = np.argmax(t, axis=-1)
+    trace = t[..., 0]
+    out = np.empty(m.shape[:-2] + (4,))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # case 0: w largest
+        s = np.sqrt(np.maximum(1.0 + trace, 0.0)) * 2.0
+        w0 = np.stack([(m[..., 2, 1] - m[..., 1, 2]) / s, (m[..., 0, 2] - m[..., 2, 0]) / s,
+                       (m[..., 1, 0] - m[..., 0, 1]) / s, 0.25 * s], -1)
+        s = np.sqrt(np.maximum(1.0 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2], 0.0)) * 2.0
+        x0 = np.stack([0.25 * s, (m[..., 0, 1] + m[..., 1, 0]) / s, (m[..., 0, 2] + m[..., 2, 0]) / s,
+                       (m[..., 2, 1] - m[..., 1, 2]) / s], -1)
+        s = np.sqrt(np.maximum(1.0 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], 0.0)) * 2.0
+        y0 = np.stack([(m[..., 0, 1] + m[..., 1, 0]) / s, 0.25 * s, (m[..., 1, 2] + m[..., 2, 1]) / s,
+                       (m[..., 0, 2] - m[..., 2, 0]) / s], -1)
+        s = np.sqrt(np.maximum(1.0 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2], 0.0)) * 2.0
+        z0 = np.stack([(m[..., 0, 2] + m[..., 2, 0]) / s, (m[..., 1, 2] + m[..., 2, 1]) / s, 0.25 * s,
+                       (m[..., 1, 0] - m[..., 0, 1]) / s], -1)
+    for k, q in enumerate((w0, x0, y0, z0)):
+        out[case == k] = q[case == k]
+    out *= np.where(out[..., 3:4] < 0.0, -1.0, 1.0)
+    return out / norm(out)[..., None]

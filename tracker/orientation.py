@@ -115,7 +115,7 @@ def direction_from_angles(alpha_rad, beta_rad):
     return np.stack([np.sin(alpha) * sb, -np.cos(alpha) * sb, np.cos(beta)], -1)
 
 
-def angles_from_direction(direction, zenith_tolerance_rad=1e-9):
+def angles_from_direction(direction, zenith_tolerance_rad=1e-9, reference_alpha_rad=None):
     """Return ``(alpha_rad, beta_rad)``, each ``(N,)``, continuous along a sequence of directions.
 
     The inverse of :func:`direction_from_angles` for unit (or any non-zero) vectors ``(N, 3)`` in
@@ -124,7 +124,9 @@ def angles_from_direction(direction, zenith_tolerance_rad=1e-9):
     Instead the branch ``(alpha, -beta)``, which points the same way, is taken, so alpha and beta
     stay continuous: ``beta`` is then negative until the next time the branch is chosen back.
     Samples within ``zenith_tolerance_rad`` of the zenith take alpha interpolated from their
-    neighbours. The first sample has ``beta >= 0`` and ``alpha`` in ``[0, 2 pi)``.
+    neighbours. The first sample has ``beta >= 0`` and ``alpha`` in ``[0, 2 pi)``, unless
+    ``reference_alpha_rad`` is given (the last alpha of the previous stretch of the same trajectory):
+    then the branch is the one whose first alpha is nearest to it, so stretches join continuously.
 
     >>> a, b = angles_from_direction(direction_from_angles([0.1, 0.2], [0.3, 0.3]))
     >>> [round(float(x), 12) for x in (*a, *b)]
@@ -145,6 +147,10 @@ def angles_from_direction(direction, zenith_tolerance_rad=1e-9):
     k = np.rint((alpha - alpha_raw) / np.pi)
     k = np.where(defined, k, 0.0)
     beta = np.where(np.mod(k, 2.0) == 1.0, -beta_raw, beta_raw)
+    if reference_alpha_rad is not None:
+        turns = np.rint((reference_alpha_rad - alpha[0]) / np.pi)
+        alpha = alpha + turns * np.pi
+        return alpha, (-beta if turns % 2 else beta)
     if beta[defined][0] < 0.0:
         alpha = alpha + np.pi
         beta = -beta

@@ -61,12 +61,14 @@ def refract_direction(direction_enu, weather):
     return np.stack([np.cos(el_apparent) * np.sin(az), np.cos(el_apparent) * np.cos(az), np.sin(el_apparent)], -1)
 
 
-def pointing(geometry, station, command="transmit", refraction=True):
+def pointing(geometry, station, command="transmit", refraction=True, reference_alpha_rad=None):
     """Return the :class:`Pointing` of a :class:`~tracker.orbit.Geometry` for a station.
 
     ``command``: ``"transmit"`` (the point-ahead direction the uplink needs) or ``"receive"`` (where the
     telescope sees the satellite). With ``refraction`` the commanded direction is raised by the
-    refraction of the station's weather (or a standard atmosphere).
+    refraction of the station's weather (or a standard atmosphere). ``reference_alpha_rad`` continues
+    alpha from a previous stretch of the same trajectory (see
+    :func:`~tracker.orientation.angles_from_direction`).
     """
     from skyfield.earthlib import refract
 
@@ -80,7 +82,7 @@ def pointing(geometry, station, command="transmit", refraction=True):
     chosen = geometry.transmit_enu if command == "transmit" else geometry.receive_enu
     commanded = refract_direction(chosen, weather) if refraction else unit(chosen)
     base = commanded @ station.base_from_enu().T
-    alpha, beta = angles_from_direction(base)
+    alpha, beta = angles_from_direction(base, reference_alpha_rad=reference_alpha_rad)
     _, sun_el = azimuth_elevation_deg(geometry.sun_enu)
     return Pointing(
         azimuth_deg=az,

@@ -193,8 +193,8 @@ def iso_utc(when):
 
 
 def pass_record(number, p):
-    """Return one pass as the ``--json`` record of ``tracker passes``."""
-    return {
+    """Return one pass as the ``--json`` record of ``tracker passes`` (without ``pass`` if number is None)."""
+    record = {
         "pass": number,
         "satellite": p.satellite,
         "catalog_number": p.catalog_number,
@@ -212,6 +212,9 @@ def pass_record(number, p):
         "station_sun_elevation_deg": round(p.station_sun_elevation_deg, 4),
         "tle_age_days": round(p.tle_age_days, 4),
     }
+    if number is None:
+        del record["pass"]
+    return record
 
 
 def passes_document(passes, station, start, end, mask_deg, earth_orientation, notes):
@@ -247,3 +250,54 @@ def passes_text(passes, station, start, end, mask_deg, beta_max_rad):
               "Times UTC. Sun: min boresight-Sun angle over the pass, and the Sun's elevation at culmination.")
     return "\n".join([head, table(["#", "satellite", "rise", "culm.", "set", "max el", "dur [s]", "trackable",
                                    "sun sep", "sunlit %", "sun el", "TLE age [d]"], rows, "rlllllrlrrrr"), legend])
+
+
+# --- tracker plan -------------------------------------------------------------------------------
+
+def plan_text(summary, config, station, path, size, counts):
+    """Return the short human summary of ``tracker plan``."""
+    p = summary["pass"]
+    t = summary["tracked"]
+    e = summary["entry_pose"]
+    legs = ", ".join(f"{v:.2f}" for v in e["length_mm"])
+
+    def at(item, unit, digits=2):
+        leg = f" (leg {item['leg']}" if "leg" in item else " ("
+        sep = ", " if "leg" in item else ""
+        value = "inf" if item["value"] is None else f"{item['value']:.{digits}f}"
+        return f"{value}{' ' + unit if unit else ''}{leg}{sep}at {item['time_utc']})"
+
+    lines = [
+        f"{summary['satellite']} over {station.name}: rise {p['rise_utc']}, culmination {p['culmination_utc']} at "
+        f"{p['max_elevation_deg']:.2f} deg, set {p['set_utc']}.",
+        f"Tracked (beta <= {math.degrees(config.beta_max_rad):g} deg): {t['start_utc']} to {t['end_utc']}, "
+        f"{t['duration_s']:.2f} s, {t['samples']} samples at {t['rate_hz']:g} Hz; convention {summary['orientation']}.",
+        f"Entry pose (pre-position here): alpha {e['alpha_rad']:.6f} rad, beta {e['beta_rad']:.6f} rad, "
+        f"legs [{legs}] mm.",
+        f"Largest leg speed {at(summary['max_leg_speed_mm_s'], 'mm/s')}; acceleration "
+        f"{at(summary['max_leg_acceleration_mm_s2'], 'mm/s^2')}.",
+        f"Largest envelope: worst case {at(summary['max_envelope_worst_mm'], 'mm', 4)}, RSS "
+        f"{at(summary['max_envelope_rss_mm'], 'mm', 4)}.",
+        f"Smallest stroke margin {at(summary['min_stroke_margin_mm'], 'mm')}; Sun: closest "
+        f"{summary['min_sun_separation_deg']:.1f} deg, margin {summary['sun_margin_deg']:+.1f} deg over the "
+        f"{station.sun_exclusion_deg:g} deg exclusion.",
+        f"Jacobian condition up to {at(summary['max_jacobian_condition'], '', 1)}; boresight error from +-"
+        f"{summary['actuator_tolerance_mm']:g} mm actuators up to {at(summary['max_pointing_error_mrad'], 'mrad', 3)} "
+        f"against {summary['orientation_budget_mrad']:.4f} mrad (eq. 23).",
+    ]
+    violations = summary["violations"]
+    hard = [v for v in violations if v["kind"] != "SUN"]
+    if hard:
+        lines.append(f"LIMIT VIOLATIONS ({len(hard)}):")
+        for v in hard[:12]:
+            lines.append(f"  {v['start_utc']}  {v['description']}")
+        if len(hard) > 12:
+            lines.append(f"  ... and {len(hard) - 12} more (see --json or /events)")
+    else:
+        lines.append("No limit violated.")
+    for w in summary["warnings"]:
+        lines.append(f"warning: {w}")
+    total = sum(counts.values())
+    lines.append(f"Wrote {path} ({size / 1e6:.2f} MB, {total} messages: "
+                 + ", ".join(f"{topic} {n}" for topic, n in counts.items()) + ").")
+    return "\n".join(lines)

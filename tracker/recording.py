@@ -1,0 +1,462 @@
+"""A :class:`~tracker.plan.Plan` -> an MCAP file for Foxglove / Lichtblick and for actuator controllers.
+
+The only module that writes MCAP. Every channel is JSON with a ``jsonschema`` schema; log_time =
+publish_time = the sample's UTC time in ns. Channels and rates (the contract; see README.md):
+
+======================  ==========================  ===================================================
+topic                   schema                      messages
+======================  ==========================  ===================================================
+/hexapod/legs           tracker.HexapodLegs         one per trajectory sample (the plan's rate)
+/platform/angles        tracker.PlatformAngles      one per trajectory sample
+/pass/geometry          tracker.PassGeometry        geometry_rate_hz, rise to set (``tracked`` flags the window)
+/tf                     foxglove.FrameTransforms    scene_rate_hz over the trajectory
+/hexapod/scene          foxglove.SceneUpdate        scene_rate_hz over the trajectory
+/satellite/location     foxglove.LocationFix        geometry_rate_hz, rise to set
+/station/location       foxglove.LocationFix        one, at rise
+/events                 foxglove.Log                one per event
+======================  ==========================  ===================================================
+
+Two writers produce the same messages: the fast one (vectorised JSON of :mod:`tracker.fastjson`,
+bulk records of :mod:`tracker.mcapwriter`) and the plain one (``json.dumps`` and mcap's ``Writer``),
+which the tests and the benchmark use as the reference.
+"""
+
+from dataclasses import dataclass
+from importlib import resources
+import json
+import math
+
+import numpy as np
+
+from . import __version__
+from .atomic import atomic_path
+from .fastjson import Field, Layout
+from .functions import quaternion_from_matrix
+from .orientation import rotation_matrix
+
+CONDITION_CAP = 1e12  # JSON has no Infinity: an exactly singular pose is written as this
+POINTING_CAP_MRAD = 1e9
+BLOCK_SECONDS = 10.0  # messages are encoded and written in blocks of this much time
+
+
+def foxglove_schema(name):
+    """Return the vendored Foxglove JSON Schema ``name`` (e.g. ``"foxglove.Log"``) as bytes."""
+    return resources.files("tracker").joinpath("schemas", f"{name}.json").read_bytes()
+
+
+LEGS = Layout([
+    Field("t_s", decimals=6),
+    Field("length_mm", size=6, decimals=4),
+    Field("velocity_mm_s", size=6, decimals=4),
+    Field("acceleration_mm_s2", size=6, decimals=3),
+    Field("envelope_worst_mm", size=6, decimals=4),
+    Field("envelope_rss_mm", size=6, decimals=4),
+    Field("lower_mm", size=6, decimals=4),
+    Field("upper_mm", size=6, decimals=4),
+    Field("within_limits", "bool", size=6),
+    Field("flags", "int", size=6),
+    Field("pose_flags", "int"),
+    Field("jacobian_condition", decimals=3),
+    Field("pointing_error_mrad", decimals=4),
+])
+LEGS_DOC = {
+    "t_s": "seconds since the first commanded sample",
+    "length_mm": "commanded leg lengths c_i, leg 1 first (eqs. 10-11)",
+    "velocity_mm_s": "leg length rates",
+    "acceleration_mm_s2": "leg length accelerations",
+    "envelope_worst_mm": "first-order worst-case leg error over the error budget",
+    "envelope_rss_mm": "root-sum-square leg error over the error budget",
+    "lower_mm": "length - envelope_worst",
+    "upper_mm": "length + envelope_worst",
+    "within_limits": "no limit of this leg nor of the pose is violated",
+    "flags": "Violation bits of the leg: 1 stroke, 2 speed, 4 acceleration",
+    "pose_flags": "Violation bits of the pose: 8 tilt, 16 singular, 32 pointing, 64 Sun (warning)",
+    "jacobian_condition": f"condition number of the 6x6 Jacobian (capped at {CONDITION_CAP:g})",
+    "pointing_error_mrad": "worst boresight error from the actuator tolerance (linear)",
+    "pointing_budget_mrad": "the orientation budget of eq. (23)",
+    "actuator_tolerance_mm": "the actuator tolerance used for pointing_error_mrad",
+}
+ANGLES = Layout([
+    Field("t_s", decimals=6),
+    Field("alpha_rad", decimals=10),
+    Field("beta_rad", decimals=10),
+    Field("yaw_rad", decimals=10),
+    Field("alpha_deg", decimals=8),
+    Field("beta_deg", decimals=8),
+    Field("position_m", size=3, decimals=6),
+    Field("orientation_xyzw", size=4, decimals=10),
+    Field("boresight_base", size=3, decimals=10),
+])
+ANGLES_DOC = {
+    "convention": "orientation convention: paper Q = Rz(a) Rx(b) (eq. 19), tilt Q = Rz(a) Rx(b) Rz(-a)",
+    "alpha_rad": "azimuth of the tilt (continuous; no 2 pi wraps)",
+    "beta_rad": "tilt of the boresight from the base normal (negative past the zenith, see README)",
+    "yaw_rad": "platform turn about its own axis relative to the zero-torsion pose",
+    "position_m": "platform centre in the base frame",
+    "orientation_xyzw": "quaternion of Q (platform -> base)",
+    "boresight_base": "commanded boresight, unit vector in the base frame",
+}
+GEOMETRY = Layout([
+    Field("t_s", decimals=6),
+    Field("azimuth_deg", decimals=6),
+    Field("elevation_deg", decimals=6),
+    Field("elevation_refracted_deg", decimals=6),
+    Field("range_km", decimals=6),
+    Field("range_rate_km_s", decimals=7),
+    Field("v_perp_km_s", decimals=7),
+    Field("point_ahead_urad", decimals=4),
+    Field("point_ahead_exact_urad", decimals=4),
+    Field("sun_separation_deg", decimals=4),
+    Field("sun_elevation_deg", decimals=4),
+    Field("sunlit", "bool"),
+    Field("tracked", "bool"),
+    Field("satellite_latitude_deg", decimals=7),
+    Field("satellite_longitude_deg", decimals=7),
+    Field("satellite_height_km", decimals=4),
+])
+GEOMETRY_DOC = {
+    "t_s": "seconds since the first commanded sample (negative before it)",
+    "azimuth_deg": "geometric azimuth (Skyfield altaz: no light time, no refraction)",
+    "elevation_deg": "geometric elevation",
+    "elevation_refracted_deg": "the elevation as refraction shows it",
+    "range_km": "geometric range", "range_rate_km_s": "range rate",
+    "v_perp_km_s": "inertial relative velocity across the line of sight",
+    "point_ahead_urad": "eq. (1): 2 v_perp / c", "point_ahead_exact_urad": "transmit vs receive direction, light time",
+    "sun_separation_deg": "commanded boresight to Sun", "sunlit": "satellite in sunlight",
+    "tracked": "inside the commanded (trackable) window",
+}
+
+
+def layout_schema(title, layout, docs):
+    """Return a JSON Schema (draft 2020-12) for the objects a :class:`Layout` writes."""
+    kinds = {"float": "number", "int": "integer", "bool": "boolean"}
+    properties = {}
+    for name, value in layout.constants.items():
+        properties[name] = {"type": "number" if isinstance(value, (int, float)) else "string", "const": value}
+    for f in layout.fields:
+        item = {"type": kinds[f.kind]}
+        properties[f.name] = dict({"type": "array", "items": item, "minItems": f.size, "maxItems": f.size}
+                                  if f.size else item)
+    for name, text in docs.items():
+        if name in properties:
+            properties[name]["description"] = text
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object",
+            "properties": properties, "required": list(properties), "additionalProperties": False}
+
+
+def _stamp(ns):
+    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
+
+
+def _quaternion_dict(q):
+    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
+
+
+@dataclass
+class _Channel:
+    topic: str
+    schema_name: str
+    schema: bytes
+    times: np.ndarray  # int64 ns
+    encode: object  # (lo, hi, plain) -> list of bytes
+    description: str
+
+
+def _rows(layout, columns, lo, hi, plain):
+    part = {name: np.asarray(values)[lo:hi] for name, values in columns.items()}
+    if not plain:
+        return layout.encode(part)
+    out = []
+    for i in range(hi - lo):
+        message = dict(layout.constants)
+        for f in layout.fields:
+            v = part[f.name][i]
+            if f.kind == "bool":
+                message[f.name] = np.asarray(v).astype(bool).tolist()
+            elif f.kind == "int":
+                message[f.name] = np.asarray(v).astype(int).tolist()
+            else:
+                message[f.name] = np.round(np.asarray(v, dtype=float), f.decimals).tolist()
+        out.append(json.dumps(message, allow_nan=False).encode())
+    return out
+
+
+def _channels(plan, config, station):
+    t = plan.trajectory
+    track = plan.track
+    p = track.pointing
+    t0 = int(t.time_ns[0])
+    legs_columns = {
+        "t_s": (t.time_ns - t0) / 1e9,
+        "length_mm": t.length_m * 1e3,
+        "velocity_mm_s": t.velocity_m_s * 1e3,
+        "acceleration_mm_s2": t.acceleration_m_s2 * 1e3,
+        "envelope_worst_mm": t.worst_m * 1e3,
+        "envelope_rss_mm": t.rss_m * 1e3,
+        "lower_mm": (t.length_m - t.worst_m) * 1e3,
+        "upper_mm": (t.length_m + t.worst_m) * 1e3,
+        "within_limits": t.within_limits,
+        "flags": t.leg_flags,
+        "pose_flags": t.pose_flags,
+        "jacobian_condition": np.minimum(t.condition, CONDITION_CAP),
+        "pointing_error_mrad": np.minimum(t.pointing_error_rad * 1e3, POINTING_CAP_MRAD),
+    }
+    legs = Layout(LEGS.fields, {"pointing_budget_mrad": round(plan.orientation_budget_rad * 1e3, 10),
+                                "actuator_tolerance_mm": round(config.actuator_tolerance_m * 1e3, 6)})
+    q = rotation_matrix(t.alpha_rad, t.beta_rad, plan.convention)
+    angles_columns = {
+        "t_s": legs_columns["t_s"], "alpha_rad": t.alpha_rad, "beta_rad": t.beta_rad, "yaw_rad": t.yaw_rad,
+        "alpha_deg": np.degrees(t.alpha_rad), "beta_deg": np.degrees(t.beta_rad),
+        "position_m": np.broadcast_to(t.position_m, (len(t), 3)), "orientation_xyzw": quaternion_from_matrix(q),
+        "boresight_base": q[:, :, 2],
+    }
+    angles = Layout(ANGLES.fields, {"convention": plan.convention.value})
+    geometry_columns = {
+        "t_s": (track.time_ns - t0) / 1e9, "azimuth_deg": p.azimuth_deg, "elevation_deg": p.elevation_deg,
+        "elevation_refracted_deg": p.elevation_refracted_deg, "range_km": p.range_m / 1e3,
+        "range_rate_km_s": p.range_rate_m_s / 1e3, "v_perp_km_s": p.v_perp_m_s / 1e3,
+        "point_ahead_urad": p.point_ahead_rad * 1e6, "point_ahead_exact_urad": p.point_ahead_exact_rad * 1e6,
+        "sun_separation_deg": np.degrees(p.sun_separation_rad), "sun_elevation_deg": p.sun_elevation_deg,
+        "sunlit": p.sunlit, "tracked": track.tracked, "satellite_latitude_deg": track.satellite_latitude_deg,
+        "satellite_longitude_deg": track.satellite_longitude_deg, "satellite_height_km": track.satellite_height_m / 1e3,
+    }
+    step = max(1, int(round(plan.rate_hz / config.plan.scene_rate_hz)))
+    scene_index = np.arange(0, len(t), step)
+    geometry_cfg = config.geometry
+    base = geometry_cfg.base_joints_m()
+    platform = geometry_cfg.platform_joints_m()
+    base_q = quaternion_from_matrix(station.base_from_enu().T)
+    scene_q = quaternion_from_matrix(q[scene_index])
+    limits = config.limits
+    half_stroke = (limits.stroke_max_m - limits.stroke_min_m) / 2.0
+
+    def tf(lo, hi, plain):
+        out = []
+        for i in scene_index[lo:hi]:
+            ns = int(t.time_ns[i])
+            out.append(json.dumps({"transforms": [
+                {"timestamp": _stamp(ns), "parent_frame_id": "station_enu", "child_frame_id": "hexapod_base",
+                 "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _quaternion_dict(base_q)},
+                {"timestamp": _stamp(ns), "parent_frame_id": "hexapod_base", "child_frame_id": "platform",
+                 "translation": dict(zip("xyz", map(float, t.position_m))),
+                 "rotation": _quaternion_dict(scene_q[i // step])},
+            ]}, allow_nan=False).encode())
+        return out
+
+    def color(r, g, b, a=1.0):
+        return {"r": r, "g": g, "b": b, "a": a}
+
+    def entity(ns, frame, name, lines=(), arrows=()):
+        return {"timestamp": _stamp(ns), "frame_id": frame, "id": name, "lifetime": {"sec": 0, "nsec": 0},
+                "frame_locked": True, "metadata": [], "arrows": list(arrows), "cubes": [], "spheres": [],
+                "cylinders": [], "lines": list(lines), "triangles": [], "texts": [], "models": []}
+
+    identity = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+
+    def loop(points, rgba):
+        return {"type": 1, "pose": identity, "thickness": 0.02, "scale_invariant": False,
+                "points": [dict(zip("xyz", map(float, pt))) for pt in points], "color": rgba, "colors": [],
+                "indices": []}
+
+    base_outline = loop(base, color(0.6, 0.6, 0.6))
+    platform_outline = loop(platform, color(0.2, 0.5, 1.0))
+    # the beam along the platform's +z: an arrow points along its pose's +x, turned by -90 deg about y
+    beam_pose = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                 "orientation": {"x": 0.0, "y": -math.sqrt(0.5), "z": 0.0, "w": math.sqrt(0.5)}}
+    beam = {"pose": beam_pose, "shaft_length": 2.0, "shaft_diameter": 0.02, "head_length": 0.15, "head_diameter": 0.06,
+            "color": color(1.0, 0.1, 0.1, 0.9)}
+
+    def scene(lo, hi, plain):
+        out = []
+        for i in scene_index[lo:hi]:
+            ns = int(t.time_ns[i])
+            top = t.position_m + platform @ q[i].T
+            margin = np.minimum(t.length_m[i] - limits.stroke_min_m, limits.stroke_max_m - t.length_m[i]) / half_stroke
+            colours = []
+            points = []
+            for leg in range(6):
+                m = float(np.clip(margin[leg], 0.0, 1.0))
+                rgba = color(1.0 - m, m, 0.1)
+                points += [dict(zip("xyz", map(float, base[leg]))), dict(zip("xyz", map(float, top[leg])))]
+                colours += [rgba, rgba]
+            legs_line = {"type": 2, "pose": identity, "thickness": 0.03, "scale_invariant": False, "points": points,
+                         "color": color(1.0, 1.0, 1.0), "colors": colours, "indices": []}
+            out.append(json.dumps({"deletions": [], "entities": [
+                entity(ns, "hexapod_base", "base", [base_outline]),
+                entity(ns, "platform", "platform", [platform_outline]),
+                entity(ns, "hexapod_base", "legs", [legs_line]),
+                entity(ns, "platform", "beam", arrows=[beam]),
+            ]}, allow_nan=False).encode())
+        return out
+
+    def fix(ns, frame, lat, lon, alt):
+        return json.dumps({"timestamp": _stamp(ns), "frame_id": frame, "latitude": float(lat), "longitude": float(lon),
+                           "altitude": float(alt), "position_covariance": [0.0] * 9, "position_covariance_type": 0},
+                          allow_nan=False).encode()
+
+    def satellite_location(lo, hi, plain):
+        return [fix(int(track.time_ns[i]), "satellite", track.satellite_latitude_deg[i],
+                    (track.satellite_longitude_deg[i] + 180.0) % 360.0 - 180.0, track.satellite_height_m[i])
+                for i in range(lo, hi)]
+
+    station_times = np.array([int(track.time_ns[0])], dtype=np.int64)
+
+    def station_location(lo, hi, plain):
+        return [fix(int(station_times[0]), "station", station.latitude_deg, station.longitude_deg, station.height_m)
+                for _ in range(lo, hi)]
+
+    levels = {"INFO": 2, "WARNING": 3, "ERROR": 4}
+    event_times = np.array([e.time_ns for e in plan.events], dtype=np.int64)
+
+    def events(lo, hi, plain):
+        return [json.dumps({"timestamp": _stamp(e.time_ns), "level": levels[e.level], "message": e.message,
+                            "name": "tracker", "file": "", "line": 0}, allow_nan=False).encode()
+                for e in plan.events[lo:hi]]
+
+    def schema_bytes(title, layout, docs):
+        return json.dumps(layout_schema(title, layout, docs), indent=1).encode()
+
+    return [
+        _Channel("/pass/geometry", "tracker.PassGeometry", schema_bytes("tracker.PassGeometry", GEOMETRY, GEOMETRY_DOC),
+                 track.time_ns, lambda lo, hi, plain: _rows(GEOMETRY, geometry_columns, lo, hi, plain),
+                 f"{config.plan.geometry_rate_hz:g} Hz"),
+        _Channel("/platform/angles", "tracker.PlatformAngles", schema_bytes("tracker.PlatformAngles", angles, ANGLES_DOC),
+                 t.time_ns, lambda lo, hi, plain: _rows(angles, angles_columns, lo, hi, plain), f"{plan.rate_hz:g} Hz"),
+        _Channel("/hexapod/legs", "tracker.HexapodLegs", schema_bytes("tracker.HexapodLegs", legs, LEGS_DOC),
+                 t.time_ns, lambda lo, hi, plain: _rows(legs, legs_columns, lo, hi, plain), f"{plan.rate_hz:g} Hz"),
+        _Channel("/tf", "foxglove.FrameTransforms", foxglove_schema("foxglove.FrameTransforms"),
+                 t.time_ns[scene_index], tf, f"{plan.rate_hz / step:g} Hz"),
+        _Channel("/hexapod/scene", "foxglove.SceneUpdate", foxglove_schema("foxglove.SceneUpdate"),
+                 t.time_ns[scene_index], scene, f"{plan.rate_hz / step:g} Hz"),
+        _Channel("/satellite/location", "foxglove.LocationFix", foxglove_schema("foxglove.LocationFix"),
+                 track.time_ns, satellite_location, f"{config.plan.geometry_rate_hz:g} Hz"),
+        _Channel("/station/location", "foxglove.LocationFix", foxglove_schema("foxglove.LocationFix"),
+                 station_times, station_location, "once"),
+        _Channel("/events", "foxglove.Log", foxglove_schema("foxglove.Log"), event_times, events, "per event"),
+    ]
+
+
+def _blocks(channels, plain):
+    """Yield ``(channel_indexes, log_times, payloads)`` for consecutive time blocks, merged in time order."""
+    first = min(int(c.times[0]) for c in channels if len(c.times))
+    last = max(int(c.times[-1]) for c in channels if len(c.times))
+    step = int(BLOCK_SECONDS * 1e9)
+    for block_start in range(first, last + 1, step):
+        ids, times, payloads = [], [], []
+        for k, channel in enumerate(channels):
+            lo, hi = np.searchsorted(channel.times, [block_start, block_start + step])
+            if hi > lo:
+                ids.append(np.full(hi - lo, k))
+                times.append(channel.times[lo:hi])
+                payloads += channel.encode(int(lo), int(hi), plain)
+        if not payloads:
+            continue
+        ids, times = np.concatenate(ids), np.concatenate(times)
+        order = np.argsort(times, kind="stable")  # ties keep the channel order
+        yield ids[order], times[order], [payloads[i] for i in order]
+
+
+def metadata_records(plan, config, station, element_set, earth_orientation, summary):
+    """Return the metadata records ``{name: {key: text}}`` written into the recording."""
+    import dataclasses
+
+    import mcap
+
+    def text(value):
+        return json.dumps(value, sort_keys=True, default=str)
+
+    budget = config.budget
+    return {
+        "tracker": {
+            "tool": f"tracker {__version__}",
+            "mcap_library": f"mcap-python {getattr(mcap, '__version__', '')}".strip(),
+            "orientation_convention": plan.convention.value,
+            "rate_hz": f"{plan.rate_hz:g}",
+            "geometry_rate_hz": f"{config.plan.geometry_rate_hz:g}",
+            "scene_rate_hz": f"{config.plan.scene_rate_hz:g}",
+            "interpolation": plan.interpolation,
+            "earth_orientation": earth_orientation.source,
+            "ephemeris": "JPL DE421 from the skyfield-data package",
+            "refraction": (f"{'applied' if config.pointing.refraction else 'not applied'}; "
+                           f"{'configured weather' if station.weather else 'standard atmosphere'} "
+                           f"{dataclasses.asdict(station.refraction_weather())}"),
+            "pointing_command": config.pointing.command,
+        },
+        "inputs": {
+            "element_set": element_set.text,
+            "element_set_source": f"{element_set.source}:{element_set.line}",
+            "station": text(dataclasses.asdict(station)),
+            "platform": text(dataclasses.asdict(config.geometry)),
+            "error_budget": text(dataclasses.asdict(budget)),
+            "actuator_tolerance_mm": f"{config.actuator_tolerance_m * 1e3:g}",
+            "limits": text(dataclasses.asdict(config.limits)),
+            "config_source": config.source,
+        },
+        "pass": {"summary": text(summary)},
+    }
+
+
+def write_plan(plan, config, station, element_set, earth_orientation, summary, path, plain=False):
+    """Write the plan to an MCAP file at ``path``, atomically. Returns ``{topic: message count}``.
+
+    ``plain=True`` uses ``json.dumps`` and mcap's ``Writer`` (the reference path).
+    """
+    channels = _channels(plan, config, station)
+    counts = {c.topic: int(len(c.times)) for c in channels}
+    with atomic_path(path) as temporary, open(temporary, "wb") as stream:
+        writer = _writer(stream, plain)
+        writer.start("", f"tracker {__version__}")
+        ids = []
+        for channel in channels:
+            schema_id = writer.register_schema(channel.schema_name, "jsonschema", channel.schema)
+            ids.append(writer.register_channel(channel.topic, "json", schema_id, {"rate": channel.description}))
+        for name, record in metadata_records(plan, config, station, element_set, earth_orientation, summary).items():
+            writer.add_metadata(name, record)
+        first = int(min(int(c.times[0]) for c in channels if len(c.times)))
+        writer.add_attachment("config.toml", "application/toml", config.text.encode(), first)
+        name = "elements.tle" if element_set.tle is not None else "elements.json"
+        writer.add_attachment(name, "text/plain", (element_set.text + "\n").encode(), first)
+        id_array = np.array(ids, dtype=np.int64)
+        for channel_index, times, payloads in _blocks(channels, plain):
+            writer.add_messages(id_array[channel_index], times, payloads)
+        writer.finish()
+    return counts
+
+
+class _PlainWriter:
+    """mcap's own Writer behind the BulkWriter interface: the reference path."""
+
+    def __init__(self, stream):
+        from mcap.writer import CompressionType, Writer
+
+        self._writer = Writer(stream, chunk_size=4 * 1024 * 1024, compression=CompressionType.ZSTD)
+
+    def start(self, profile, library):
+        self._writer.start(profile, library)
+
+    def register_schema(self, name, encoding, data):
+        return self._writer.register_schema(name, encoding, data)
+
+    def register_channel(self, topic, encoding, schema_id, metadata):
+        return self._writer.register_channel(topic, encoding, schema_id, metadata)
+
+    def add_metadata(self, name, data):
+        self._writer.add_metadata(name, data)
+
+    def add_attachment(self, name, media_type, data, log_time):
+        self._writer.add_attachment(0, log_time, name, media_type, data)
+
+    def add_messages(self, channel_ids, log_times, payloads):
+        for channel, ns, data in zip(channel_ids.tolist(), log_times.tolist(), payloads):
+            self._writer.add_message(channel, ns, data, ns)
+
+    def finish(self):
+        self._writer.finish()
+
+
+def _writer(stream, plain):
+    if plain:
+        return _PlainWriter(stream)
+    from .mcapwriter import BulkWriter
+
+    return BulkWriter(stream)
