@@ -26,6 +26,17 @@ def test_paper_form_is_eq19_printed_matrix():
     assert np.allclose(rotation_matrix(a, b, "paper"), printed, atol=1e-16)
 
 
+@pytest.mark.parametrize("convention", CONVENTIONS)
+def test_expanded_form_equals_the_product_of_elementary_rotations(convention, rng):
+    from tracker.functions import rot_x
+
+    alpha, beta = rng.uniform(-7, 7, 40), rng.uniform(-2, 2, 40)
+    product = rot_z(alpha) @ rot_x(beta)
+    if convention is Orientation.TILT:
+        product = product @ rot_z(-alpha)
+    assert np.allclose(rotation_matrix(alpha, beta, convention), product, atol=1e-15)
+
+
 def test_tilt_form_has_no_yaw_and_paper_form_yaws_by_alpha(rng):
     alpha = rng.uniform(0, 2 * np.pi, 20)
     beta = rng.uniform(0, 0.7, 20)

@@ -76,7 +76,7 @@ def build_parser():
     _add_orbit_options(plan)
     plan.add_argument("--pass", dest="pass_number", metavar="N", type=int,
                       help="plan pass N of 'tracker passes' (same --start and --days) instead of the first "
-                      "trackable one; not with an explicit --start")
+                      "trackable one after --start")
     plan.add_argument("--days", metavar="N", type=float, default=1.0, help="window for --pass (default 1)")
     plan.add_argument("--rate", metavar="HZ", type=float, help="trajectory samples per second (default plan.rate_hz)")
     plan.add_argument("--out", metavar="FILE", default="pass.mcap", help="MCAP file to write (default pass.mcap)")
@@ -318,8 +318,6 @@ def _find_pass(args, config, element_set, sat, station, orientation, ephemeris, 
     from .orbit import check_coverage
     from .passes import find_passes
 
-    if args.pass_number is not None and args.start != "auto":
-        raise ConfigError("--pass and --start: give one or the other (--pass N counts from the default start)")
     start = _start(args, config, element_set, notes)
     warning = check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days, args.allow_stale)
     if args.pass_number is not None:

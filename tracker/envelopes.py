@@ -121,16 +121,17 @@ def sensitivities(position_m, alpha_rad, beta_rad, convention, geometry=Platform
     radial_b = np.stack([np.cos(theta), np.sin(theta), np.zeros(6)], -1)
     tangent_b = np.stack([-np.sin(theta), np.cos(theta), np.zeros(6)], -1)
 
-    def turn(matrix, vectors):
-        return np.einsum("njk,ik->nij", matrix, vectors)
+    def turn(matrix, vectors):  # (N, 3, 3) applied to (6, 3) -> (N, 6, 3); matmul beats einsum here
+        return np.swapaxes(matrix @ vectors.T, 1, 2)
 
-    legs = position[:, None, :] + r_p * turn(q, radial_p) - r_b * radial_b
+    q_radial = turn(q, radial_p)
+    legs = position[:, None, :] + r_p * q_radial - r_b * radial_b
     c = np.sqrt(np.einsum("nij,nij->ni", legs, legs))
     u = legs / c[..., None]
     out = np.empty(c.shape + (9,))
     out[..., 0:3] = u
     out[..., 3] = -np.einsum("nij,ij->ni", u, radial_b)
-    out[..., 4] = np.einsum("nij,nij->ni", u, turn(q, radial_p))
+    out[..., 4] = np.einsum("nij,nij->ni", u, q_radial)
     out[..., 5] = -r_b * np.einsum("nij,ij->ni", u, tangent_b)
     out[..., 6] = r_p * np.einsum("nij,nij->ni", u, turn(q, tangent_p))
     out[..., 7] = r_p * np.einsum("nij,nij->ni", u, turn(dq_alpha, radial_p))
@@ -210,6 +211,6 @@ def paper_leg_error_m(position_m, alpha_rad, beta_rad, geometry, budget, convent
     q = rotation_matrix(alpha, beta, convention)
     m = transmission_matrices(q, geometry)
     d_f = np.einsum("nike,nie->nik", m, paper_element_errors(alpha, beta, budget, convention))
-    legs = position[:, None, :] + np.einsum("njk,ik->nij", q, geometry.platform_joints_m()) - geometry.base_joints_m()
+    legs = position[:, None, :] + np.swapaxes(q @ geometry.platform_joints_m().T, 1, 2) - geometry.base_joints_m()
     c = np.sqrt(np.einsum("nij,nij->ni", legs, legs))
     return np.einsum("nik->ni", np.abs(legs * d_f)) / c

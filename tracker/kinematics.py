@@ -92,7 +92,7 @@ def leg_vectors_m(position_m, rotation, base_joints, platform_joints):
     """
     r = np.asarray(position_m, dtype=float)
     q = np.asarray(rotation, dtype=float)
-    qp = np.einsum("...jk,...ik->...ij", q, platform_joints)
+    qp = np.swapaxes(q @ np.swapaxes(platform_joints, -1, -2), -1, -2)  # Q p'_i; matmul beats einsum here
     return r[..., None, :] + qp - base_joints
 
 
@@ -115,10 +115,17 @@ def jacobian(position_m, rotation, geometry):
     velocity, both in the base frame. Row i is ``(u_i, (Q p'_i) x u_i)`` with ``u_i`` the unit leg
     vector: the derivative of eq. (10) under ``dr = v dt`` and ``dQ = [omega]x Q dt``.
     """
-    qp = np.einsum("...jk,ik->...ij", np.asarray(rotation, dtype=float), geometry.platform_joints_m())
+    qp = np.swapaxes(np.asarray(rotation, dtype=float) @ geometry.platform_joints_m().T, -1, -2)
     legs = np.asarray(position_m, dtype=float)[..., None, :] + qp - geometry.base_joints_m()
-    u = legs / norm(legs)[..., None]
-    return np.concatenate([u, np.cross(qp, u)], axis=-1)
+    return jacobian_from_legs(legs / norm(legs)[..., None], qp)
+
+
+def jacobian_from_legs(unit_legs, turned_platform_joints):
+    """Return the Jacobian rows ``(u_i, (Q p'_i) x u_i)`` from unit legs and ``Q p'_i``, each ``(N, 6, 3)``."""
+    u, qp = unit_legs, turned_platform_joints
+    moment = np.stack([qp[..., 1] * u[..., 2] - qp[..., 2] * u[..., 1], qp[..., 2] * u[..., 0] - qp[..., 0] * u[..., 2],
+                       qp[..., 0] * u[..., 1] - qp[..., 1] * u[..., 0]], -1)
+    return np.concatenate([u, moment], axis=-1)
 
 
 def condition_number(jac):

@@ -6,7 +6,8 @@ message records of a whole batch with one numpy structured array, joins them wit
 one ``bytes.join``, and writes message indexes as arrays. Every other record (header, schemas,
 channels, chunks, chunk indexes, statistics, metadata, attachments, summary offsets, footer) is
 serialised by the ``mcap`` package's own record classes, so the layout is the package's. The file
-is chunked, zstd-compressed, fully indexed, and reads back with ``mcap.reader``.
+is chunked, zstd-compressed (level 2: on these JSON rows both faster and smaller than level 3),
+fully indexed, and reads back with ``mcap.reader``.
 MCAP format: https://mcap.dev/spec. ``benchmarks/bench_plan.py`` measures it against ``Writer``.
 """
 
@@ -30,7 +31,7 @@ _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 class BulkWriter:
     """Write an MCAP file to a binary stream; messages arrive in batches already in time order."""
 
-    def __init__(self, stream, chunk_size=4 * 1024 * 1024, compression_level=3):
+    def __init__(self, stream, chunk_size=4 * 1024 * 1024, compression_level=2):
         import zstandard
 
         self._stream = stream
@@ -46,6 +47,12 @@ class BulkWriter:
         self._counts = defaultdict(int)
         self._start_time, self._end_time = None, None
         self._chunk_count = 0
+        # Compression runs on a second thread (zstandard releases the GIL) while the caller encodes the
+        # next block; chunks are still written in order, so the file is the same as without the thread.
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(max_workers=1)
+        self._pending = None
 
     def _flush(self):
         self._stream.write(self._builder.end())
@@ -73,6 +80,7 @@ class BulkWriter:
 
     def add_metadata(self, name, data):
         self._finish_chunk()
+        self._write_pending()
         offset = self._stream.tell()
         Metadata(name=name, metadata=dict(data)).write(self._builder)
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=self._builder.count, name=name))
@@ -80,6 +88,7 @@ class BulkWriter:
 
     def add_attachment(self, name, media_type, data, log_time, create_time=0):
         self._finish_chunk()
+        self._write_pending()
         offset = self._stream.tell()
         Attachment(create_time=create_time, log_time=log_time, name=name, media_type=media_type,
                    data=data).write(self._builder)
@@ -87,6 +96,50 @@ class BulkWriter:
                                                         create_time=create_time, log_time=log_time,
                                                         data_size=len(data), name=name, media_type=media_type))
         self._flush()
+
+    def add_block(self, groups):
+        """Add a block of messages as one chunk: ``groups`` is a list of ``(channel_id, log_times, payloads)``.
+
+        ``payloads`` is a list of bytes, or an ``(n, length)`` uint8 array of equal-length messages,
+        whose records are then built with no Python loop. Within the chunk messages are grouped by
+        channel (MCAP does not require time order inside a chunk; the message indexes give it), and
+        the block's chunk covers its own time range, so consecutive blocks give disjoint chunks.
+        """
+        self._finish_chunk()
+        for channel_id, log_times, payloads in groups:
+            log_times = np.asarray(log_times, dtype=np.int64)
+            if len(log_times) == 0:
+                continue
+            if isinstance(payloads, np.ndarray):
+                self._add_matrix(int(channel_id), log_times, payloads)
+            else:
+                self._add(np.full(len(payloads), channel_id, dtype=np.uint16), log_times, payloads,
+                          np.fromiter((len(p) for p in payloads), dtype=np.int64, count=len(payloads)))
+        self._finish_chunk()
+
+    def _add_matrix(self, channel, log_times, matrix):
+        n, length = matrix.shape
+        header = np.zeros(n, dtype=_MESSAGE_HEADER)
+        header["opcode"] = int(Opcode.MESSAGE)
+        header["length"] = length + (2 + 4 + 8 + 8)
+        header["channel"] = channel
+        header["sequence"] = (np.arange(n) + self._sequence[channel]) & 0xFFFFFFFF
+        header["log_time"] = log_times
+        header["publish_time"] = log_times
+        self._sequence[channel] += n
+        self._counts[channel] += n
+        size = _MESSAGE_HEADER.itemsize + length
+        records = np.concatenate([header.view(np.uint8).reshape(n, _MESSAGE_HEADER.itemsize), matrix], axis=1)
+        self._chunk_pieces.append(records.tobytes())
+        self._chunk_index_entries[channel].append((log_times, self._chunk_bytes + np.arange(n, dtype=np.int64) * size))
+        self._chunk_bytes += n * size
+        self._note_times(int(log_times.min()), int(log_times.max()))
+
+    def _note_times(self, low, high):
+        self._chunk_times = (low, high) if self._chunk_times is None else (
+            min(low, self._chunk_times[0]), max(high, self._chunk_times[1]))
+        self._start_time = low if self._start_time is None else min(low, self._start_time)
+        self._end_time = high if self._end_time is None else max(high, self._end_time)
 
     def add_messages(self, channel_ids, log_times, payloads):
         """Add messages: ``channel_ids`` ``(M,)``, ``log_times`` ``(M,)`` int ns (also publish time), payloads.
@@ -139,20 +192,29 @@ class BulkWriter:
             mask = channel_ids == channel
             self._chunk_index_entries[int(channel)].append((log_times[mask], offsets[mask]))
         self._chunk_bytes += int(np.sum(lengths + size))
-        low, high = int(log_times.min()), int(log_times.max())
-        self._chunk_times = (low, high) if self._chunk_times is None else (
-            min(low, self._chunk_times[0]), max(high, self._chunk_times[1]))
-        self._start_time = low if self._start_time is None else min(low, self._start_time)
-        self._end_time = high if self._end_time is None else max(high, self._end_time)
+        self._note_times(int(log_times.min()), int(log_times.max()))
 
     def _finish_chunk(self):
+        """Close the chunk being built: compress it on the worker thread, write the previous one."""
         if not self._chunk_pieces:
             return
         data = b"".join(self._chunk_pieces)
-        compressed = self._compressor.compress(data)
-        low, high = self._chunk_times
+        job = self._pool.submit(lambda: (self._compressor.compress(data), zlib.crc32(data)))
+        self._write_pending()
+        self._pending = (job, data, self._chunk_times, self._chunk_index_entries)
+        self._chunk_pieces, self._chunk_bytes = [], 0
+        self._chunk_index_entries = defaultdict(list)
+        self._chunk_times = None
+
+    def _write_pending(self):
+        """Write the chunk waiting for its compression, with its message indexes."""
+        if self._pending is None:
+            return
+        job, data, (low, high), index_entries = self._pending
+        self._pending = None
+        compressed, crc = job.result()
         chunk = Chunk(compression="zstd", data=compressed, message_start_time=low, message_end_time=high,
-                      uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
+                      uncompressed_crc=crc, uncompressed_size=len(data))
         chunk_start = self._stream.tell()
         chunk.write(self._builder)
         chunk_length = self._builder.count
@@ -160,8 +222,8 @@ class BulkWriter:
         index_start = self._stream.tell()
         offsets, blob = {}, []
         position = 0
-        for channel in sorted(self._chunk_index_entries):
-            parts = self._chunk_index_entries[channel]
+        for channel in sorted(index_entries):
+            parts = index_entries[channel]
             entries = np.zeros(sum(len(t) for t, _ in parts), dtype=_INDEX_ENTRY)
             entries["log_time"] = np.concatenate([t for t, _ in parts])
             entries["offset"] = np.concatenate([o for _, o in parts])
@@ -177,13 +239,12 @@ class BulkWriter:
                                               compression="zstd", compressed_size=len(compressed),
                                               uncompressed_size=len(data)))
         self._chunk_count += 1
-        self._chunk_pieces, self._chunk_bytes = [], 0
-        self._chunk_index_entries = defaultdict(list)
-        self._chunk_times = None
 
     def finish(self):
         """Write the last chunk, the summary section and the footer (the stream is left open)."""
         self._finish_chunk()
+        self._write_pending()
+        self._pool.shutdown()
         DataEnd(0).write(self._builder)
         self._flush()
         summary_start = self._stream.tell()

@@ -18,7 +18,6 @@ import enum
 
 import numpy as np
 
-from .functions import rot_x, rot_z
 
 
 class Orientation(enum.Enum):
@@ -28,69 +27,54 @@ class Orientation(enum.Enum):
     TILT = "tilt"
 
 
-def _d_rot_x(angle_rad):
-    """Return dRx/d(angle), shape ``angle.shape + (3, 3)``."""
-    a = np.asarray(angle_rad, dtype=float)
-    c, s = np.cos(a), np.sin(a)
-    zero = np.zeros_like(a)
-    return np.stack(
-        [
-            np.stack([zero, zero, zero], -1),
-            np.stack([zero, -s, -c], -1),
-            np.stack([zero, c, -s], -1),
-        ],
-        -2,
-    )
-
-
-def _d_rot_z(angle_rad):
-    """Return dRz/d(angle), shape ``angle.shape + (3, 3)``."""
-    a = np.asarray(angle_rad, dtype=float)
-    c, s = np.cos(a), np.sin(a)
-    zero = np.zeros_like(a)
-    return np.stack(
-        [
-            np.stack([-s, -c, zero], -1),
-            np.stack([c, -s, zero], -1),
-            np.stack([zero, zero, zero], -1),
-        ],
-        -2,
-    )
+def _stack33(entries, shape):
+    out = np.empty(shape + (3, 3))
+    for index, value in enumerate(entries):
+        out[..., index // 3, index % 3] = value
+    return out
 
 
 def rotation_matrix(alpha_rad, beta_rad, convention):
     """Return Q, shape ``(N, 3, 3)`` for ``(N,)`` angles. Paper eq. (19), or its zero-torsion form.
+
+    Written out element by element (the products of elementary rotations, expanded):
+    ``tilt`` is the turn by beta about the horizontal axis ``k = (cos a, sin a, 0)``,
+    ``Q = cos b I + sin b [k]x + (1 - cos b) k k^T`` (Rodrigues).
 
     >>> q = rotation_matrix(0.3, 0.2, Orientation.PAPER)
     >>> bool(np.allclose(q @ [0, 0, 1], direction_from_angles(0.3, 0.2)))
     True
     """
     convention = Orientation(convention)
-    alpha = np.asarray(alpha_rad, dtype=float)
-    beta = np.asarray(beta_rad, dtype=float)
-    q = rot_z(alpha) @ rot_x(beta)
-    if convention is Orientation.TILT:
-        q = q @ rot_z(-alpha)
-    return q
+    alpha, beta = np.broadcast_arrays(np.asarray(alpha_rad, dtype=float), np.asarray(beta_rad, dtype=float))
+    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
+    if convention is Orientation.PAPER:  # eq. (19) as printed
+        entries = (ca, -cb * sa, sa * sb, sa, ca * cb, -ca * sb, 0.0, sb, cb)
+    else:
+        v = 1.0 - cb
+        entries = (cb + v * ca * ca, v * ca * sa, sa * sb, v * ca * sa, cb + v * sa * sa, -ca * sb, -sa * sb, ca * sb,
+                   cb)
+    return _stack33(entries, alpha.shape)
 
 
 def rotation_derivatives(alpha_rad, beta_rad, convention):
     """Return the analytic ``(dQ/dalpha, dQ/dbeta)``, each of the shape of :func:`rotation_matrix`.
 
-    ``paper``: ``dQ/da = Rz'(a) Rx(b)``, ``dQ/db = Rz(a) Rx'(b)`` from eq. (19).
-    ``tilt``: ``dQ/da = Rz'(a) Rx(b) Rz(-a) - Rz(a) Rx(b) Rz'(-a)``, ``dQ/db = Rz(a) Rx'(b) Rz(-a)``.
+    The element-wise derivatives of :func:`rotation_matrix` (``paper``: of eq. 19; ``tilt``: of
+    ``Rz(a) Rx(b) Rz(-a)``), checked against central differences in the tests.
     """
     convention = Orientation(convention)
-    alpha = np.asarray(alpha_rad, dtype=float)
-    beta = np.asarray(beta_rad, dtype=float)
-    rz, drz = rot_z(alpha), _d_rot_z(alpha)
-    rx, drx = rot_x(beta), _d_rot_x(beta)
+    alpha, beta = np.broadcast_arrays(np.asarray(alpha_rad, dtype=float), np.asarray(beta_rad, dtype=float))
+    ca, sa, cb, sb = np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta)
     if convention is Orientation.PAPER:
-        return drz @ rx, rz @ drx
-    rz_back, drz_back = rot_z(-alpha), _d_rot_z(-alpha)
-    d_alpha = drz @ rx @ rz_back - rz @ rx @ drz_back
-    d_beta = rz @ drx @ rz_back
-    return d_alpha, d_beta
+        d_alpha = (-sa, -cb * ca, ca * sb, ca, -sa * cb, sa * sb, 0.0, 0.0, 0.0)
+        d_beta = (0.0, sb * sa, sa * cb, 0.0, -ca * sb, -ca * cb, 0.0, cb, -sb)
+    else:
+        v = 1.0 - cb
+        d_alpha = (-2.0 * v * ca * sa, v * (ca * ca - sa * sa), ca * sb, v * (ca * ca - sa * sa), 2.0 * v * ca * sa,
+                   sa * sb, -ca * sb, -sa * sb, 0.0)
+        d_beta = (-sb * sa * sa, sb * ca * sa, sa * cb, sb * ca * sa, -sb * ca * ca, -ca * cb, -sa * cb, ca * cb, -sb)
+    return _stack33(d_alpha, alpha.shape), _stack33(d_beta, alpha.shape)
 
 
 def yaw_rad(alpha_rad, convention):
@@ -156,3 +140,19 @@ def angles_from_direction(direction, zenith_tolerance_rad=1e-9, reference_alpha_
         beta = -beta
     shift = np.floor(alpha[0] / (2.0 * np.pi)) * 2.0 * np.pi
     return alpha - shift, beta
+
+
+def quaternion_xyzw(alpha_rad, beta_rad, convention):
+    """Return the unit quaternion ``(x, y, z, w)`` of Q, shape ``(..., 4)``, in closed form.
+
+    ``tilt``: a turn by beta about the horizontal axis ``(cos a, sin a, 0)``;
+    ``paper``: ``q_z(alpha) q_x(beta)``. Equal to ``quaternion_from_matrix(rotation_matrix(...))``.
+    """
+    alpha = np.asarray(alpha_rad, dtype=float)
+    half = np.asarray(beta_rad, dtype=float) / 2.0
+    sb, cb = np.sin(half), np.cos(half)
+    if Orientation(convention) is Orientation.TILT:
+        return np.stack([np.cos(alpha) * sb, np.sin(alpha) * sb, np.zeros_like(alpha * sb), cb], -1)
+    sa, ca = np.sin(alpha / 2.0), np.cos(alpha / 2.0)
+    q = np.stack([ca * sb, sa * sb, sa * cb, ca * cb], -1)
+    return q * np.where(q[..., 3:4] < 0.0, -1.0, 1.0)

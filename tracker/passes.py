@@ -80,10 +80,12 @@ def _golden_maxima(f, low, high, iterations=40):
     return x, f(x)
 
 
-def _bisect(f, low, high, target):
+def _bisect(f, low, high, target, side="middle"):
     """Vectorised bisection: times where ``f`` crosses ``target`` between ``low`` and ``high``.
 
-    ``f(low) - target`` and ``f(high) - target`` must have opposite signs, elementwise.
+    ``f(low) - target`` and ``f(high) - target`` must have opposite signs, elementwise. Returns the
+    middle of the final bracket, or its ``"low"`` or ``"high"`` end (the side that keeps the sign of
+    ``f(low)`` or ``f(high)``): a window edge that is surely inside the window.
     """
     a, b = np.array(low, dtype=float), np.array(high, dtype=float)
     fa = f(a) - target
@@ -93,7 +95,7 @@ def _bisect(f, low, high, target):
         same = np.sign(fm) == np.sign(fa)
         a, fa = np.where(same, m, a), np.where(same, fm, fa)
         b = np.where(same, b, m)
-    return (a + b) / 2.0
+    return {"middle": (a + b) / 2.0, "low": a, "high": b}[side]
 
 
 def find_passes(sat, element_set, station, orientation, ephemeris, start_utc, end_utc, pointing_settings,
@@ -149,8 +151,9 @@ def _describe(context, element_set, station, settings, beta_max_rad, origin, ris
     track_start = track_end = None
     if beta_culm <= beta_max_rad:
         f = lambda t: _commanded_beta(context, station, settings, t)  # noqa: E731
-        track_start = float(_bisect(lambda t: -f(t), np.array([rise]), np.array([culm]), -beta_max_rad)[0])
-        track_end = float(_bisect(f, np.array([culm]), np.array([set_]), beta_max_rad)[0])
+        # the window edges are the bracket ends inside the window (beta <= beta_max)
+        track_start = float(_bisect(lambda t: -f(t), np.array([rise]), np.array([culm]), -beta_max_rad, "high")[0])
+        track_end = float(_bisect(f, np.array([culm]), np.array([set_]), beta_max_rad, "low")[0])
     offsets = np.linspace(rise, set_, max(int((set_ - rise) / STATISTICS_STEP_S) + 1, 3))
     g = geometry(*context, offsets, min(STATISTICS_STEP_S, 1.0))
     p = pointing(g, station, settings.command, settings.refraction)

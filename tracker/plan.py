@@ -19,7 +19,7 @@ import numpy as np
 
 from .envelopes import envelope_rss_m, envelope_worst_m, sensitivities
 from .errors import PassError
-from .kinematics import jacobian
+from .kinematics import jacobian_from_legs
 from .limits import LEG_FLAGS, POSE_FLAGS, Violation, leg_flags, pose_flags, windows
 from .orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_geometry, sample_geometry
 from .orientation import Orientation, rotation_matrix, yaw_rad
@@ -157,9 +157,9 @@ def _pose_chunk(alpha, beta, position, convention, geometry, budget, actuator_to
     """IK, envelopes, conditioning and the actuator pointing error for one chunk of poses."""
     sens, length = sensitivities(position, alpha, beta, convention, geometry)
     q = rotation_matrix(alpha, beta, convention)
-    jac = jacobian(np.broadcast_to(position, (len(alpha), 3)), q, geometry)
+    jac = jacobian_from_legs(sens[..., 0:3], np.swapaxes(q @ geometry.platform_joints_m().T, 1, 2))  # dc/dr = u
     # condition from the eigenvalues of J^T J (6x6 symmetric): as accurate as the SVD here, faster
-    eig = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", jac, jac))
+    eig = np.linalg.eigvalsh(np.swapaxes(jac, 1, 2) @ jac)
     with np.errstate(divide="ignore", invalid="ignore"):
         condition = np.sqrt(eig[:, -1] / eig[:, 0])
     condition = np.where(np.isfinite(condition) & (eig[:, 0] > 0), condition, np.inf)
@@ -199,16 +199,26 @@ def plan_pass(sat, element_set, station, orientation, ephemeris, pass_, config, 
     length, worst, rss = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
     condition, error, sun_sep = np.empty(n), np.empty(n), np.empty(n)
     reference = None
-    for start in range(0, n, CHUNK_SAMPLES):
-        part = slice(start, min(start + CHUNK_SAMPLES, n))
-        g = interpolate_geometry(coarse, offsets[part]) if interpolate else sample_geometry(*context, offsets[part])
-        p = pointing(g, station, config.pointing.command, config.pointing.refraction, reference)
-        alpha[part], beta[part], sun_sep[part] = p.alpha_rad, p.beta_rad, p.sun_separation_rad
-        reference = p.alpha_rad[-1]
-        (length[part], worst[part], rss[part], condition[part], error[part]) = _pose_chunk(
-            p.alpha_rad, p.beta_rad, position, convention, geometry_cfg, config.budget, config.actuator_tolerance_m)
-        if progress:
-            progress(0.9 * part.stop / n)
+    # The pose work of a chunk (IK, envelopes, Jacobian, LAPACK) runs on a pool of two threads: numpy
+    # releases the GIL in it, so the two cores share it (benchmarks/bench_plan.py).
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        jobs = []
+        for start in range(0, n, CHUNK_SAMPLES):
+            part = slice(start, min(start + CHUNK_SAMPLES, n))
+            g = interpolate_geometry(coarse, offsets[part]) if interpolate else sample_geometry(*context, offsets[part])
+            p = pointing(g, station, config.pointing.command, config.pointing.refraction, reference)
+            alpha[part], beta[part], sun_sep[part] = p.alpha_rad, p.beta_rad, p.sun_separation_rad
+            reference = p.alpha_rad[-1]
+            jobs.append((part, pool.submit(_pose_chunk, p.alpha_rad, p.beta_rad, position, convention, geometry_cfg,
+                                           config.budget, config.actuator_tolerance_m)))
+            if progress:
+                progress(0.45 * part.stop / n)
+        for part, job in jobs:
+            length[part], worst[part], rss[part], condition[part], error[part] = job.result()
+            if progress:
+                progress(0.45 + 0.45 * part.stop / n)
     velocity, acceleration = _derivatives(length, rate_hz)
     limits = config.limits
     legs = leg_flags(length, velocity, acceleration, limits)

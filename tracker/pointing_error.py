@@ -15,15 +15,24 @@ from .kinematics import jacobian
 from .orientation import rotation_matrix
 
 
+def _signs(k):
+    """The ``2^(k-1)`` sign vectors with ``s_0 = +1``, shape ``(k, 2^(k-1))`` (``-s`` gives the same norm)."""
+    patterns = (np.arange(2 ** (k - 1))[:, None] >> np.arange(k - 1)[None, :]) & 1
+    return np.concatenate([np.ones((1, 2 ** (k - 1))), 1.0 - 2.0 * patterns.T], axis=0)
+
+
 def max_norm_over_box(generators):
     """Return ``max |sum_j s_j g_j|`` over ``s in [-1, 1]^k`` for planar generators ``(N, 2, k)``.
 
-    The maximum of a convex function on a box is at a vertex; the image of the box is a zonotope
-    whose vertices are ``sum_j sign(g_j . u) g_j`` for directions ``u`` just either side of the
-    normals of the generators. Each generator's normal gives two candidate vertices, so the answer
-    is exact with ``2k`` candidates instead of ``2^k``.
+    The maximum of a convex function on a box is at a vertex. For ``k <= 8`` every vertex is
+    evaluated (one matrix product, the fastest way for the six legs); beyond, the image of the box is
+    a zonotope whose vertices are ``sum_j sign(g_j . u) g_j`` for directions ``u`` just either side
+    of the normals of the generators, so ``2k`` candidates suffice instead of ``2^k``.
     """
     g = np.asarray(generators, dtype=float)
+    if g.shape[2] <= 8:
+        vertices = g @ _signs(g.shape[2])  # (N, 2, 2^(k-1))
+        return np.max(np.hypot(vertices[:, 0], vertices[:, 1]), axis=1)
     normals = np.stack([-g[:, 1, :], g[:, 0, :]], axis=1)  # (N, 2, k): normal of generator j
     side = np.einsum("nal,naj->njl", g, normals)  # (N, j, l): g_l . normal_j
     along = np.einsum("nal,naj->njl", g, g)  # g_l . g_j, decides generators parallel to g_j

@@ -32,11 +32,12 @@ from . import __version__
 from .atomic import atomic_path
 from .fastjson import Field, Layout
 from .functions import quaternion_from_matrix
-from .orientation import rotation_matrix
+from .limits import LEG_FLAGS, POSE_FLAGS
+from .orientation import direction_from_angles, quaternion_xyzw, rotation_matrix
 
 CONDITION_CAP = 1e12  # JSON has no Infinity: an exactly singular pose is written as this
 POINTING_CAP_MRAD = 1e9
-BLOCK_SECONDS = 10.0  # messages are encoded and written in blocks of this much time
+BLOCK_SAMPLES = 3000  # trajectory samples per block (one chunk each, ~3.5 MB before compression)
 
 
 def foxglove_schema(name):
@@ -163,9 +164,10 @@ class _Channel:
 
 
 def _rows(layout, columns, lo, hi, plain):
-    part = {name: np.asarray(values)[lo:hi] for name, values in columns.items()}
+    """Encode messages ``lo..hi``; ``columns(lo, hi)`` returns their column arrays (made per block: memory)."""
+    part = columns(lo, hi)
     if not plain:
-        return layout.encode(part)
+        return layout.encode_matrix(part)
     out = []
     for i in range(hi - lo):
         message = dict(layout.constants)
@@ -186,47 +188,64 @@ def _channels(plan, config, station):
     track = plan.track
     p = track.pointing
     t0 = int(t.time_ns[0])
-    legs_columns = {
-        "t_s": (t.time_ns - t0) / 1e9,
-        "length_mm": t.length_m * 1e3,
-        "velocity_mm_s": t.velocity_m_s * 1e3,
-        "acceleration_mm_s2": t.acceleration_m_s2 * 1e3,
-        "envelope_worst_mm": t.worst_m * 1e3,
-        "envelope_rss_mm": t.rss_m * 1e3,
-        "lower_mm": (t.length_m - t.worst_m) * 1e3,
-        "upper_mm": (t.length_m + t.worst_m) * 1e3,
-        "within_limits": t.within_limits,
-        "flags": t.leg_flags,
-        "pose_flags": t.pose_flags,
-        "jacobian_condition": np.minimum(t.condition, CONDITION_CAP),
-        "pointing_error_mrad": np.minimum(t.pointing_error_rad * 1e3, POINTING_CAP_MRAD),
-    }
+
+    def legs_columns(lo, hi):
+        length, worst = t.length_m[lo:hi], t.worst_m[lo:hi]
+        pose = t.pose_flags[lo:hi]
+        within = ((t.leg_flags[lo:hi] & int(LEG_FLAGS)) == 0) & ((pose & int(POSE_FLAGS)) == 0)[:, None]
+        return {
+            "t_s": (t.time_ns[lo:hi] - t0) / 1e9,
+            "length_mm": length * 1e3,
+            "velocity_mm_s": t.velocity_m_s[lo:hi] * 1e3,
+            "acceleration_mm_s2": t.acceleration_m_s2[lo:hi] * 1e3,
+            "envelope_worst_mm": worst * 1e3,
+            "envelope_rss_mm": t.rss_m[lo:hi] * 1e3,
+            "lower_mm": (length - worst) * 1e3,
+            "upper_mm": (length + worst) * 1e3,
+            "within_limits": within,
+            "flags": t.leg_flags[lo:hi],
+            "pose_flags": pose,
+            "jacobian_condition": np.minimum(t.condition[lo:hi], CONDITION_CAP),
+            "pointing_error_mrad": np.minimum(t.pointing_error_rad[lo:hi] * 1e3, POINTING_CAP_MRAD),
+        }
+
     legs = Layout(LEGS.fields, {"pointing_budget_mrad": round(plan.orientation_budget_rad * 1e3, 10),
                                 "actuator_tolerance_mm": round(config.actuator_tolerance_m * 1e3, 6)})
-    q = rotation_matrix(t.alpha_rad, t.beta_rad, plan.convention)
-    angles_columns = {
-        "t_s": legs_columns["t_s"], "alpha_rad": t.alpha_rad, "beta_rad": t.beta_rad, "yaw_rad": t.yaw_rad,
-        "alpha_deg": np.degrees(t.alpha_rad), "beta_deg": np.degrees(t.beta_rad),
-        "position_m": np.broadcast_to(t.position_m, (len(t), 3)), "orientation_xyzw": quaternion_from_matrix(q),
-        "boresight_base": q[:, :, 2],
-    }
+
+    def angles_columns(lo, hi):
+        alpha, beta = t.alpha_rad[lo:hi], t.beta_rad[lo:hi]
+        return {
+            "t_s": (t.time_ns[lo:hi] - t0) / 1e9, "alpha_rad": alpha, "beta_rad": beta, "yaw_rad": t.yaw_rad[lo:hi],
+            "alpha_deg": np.degrees(alpha), "beta_deg": np.degrees(beta),
+            "position_m": np.broadcast_to(t.position_m, (hi - lo, 3)),
+            "orientation_xyzw": quaternion_xyzw(alpha, beta, plan.convention),
+            "boresight_base": direction_from_angles(alpha, beta),
+        }
+
     angles = Layout(ANGLES.fields, {"convention": plan.convention.value})
-    geometry_columns = {
-        "t_s": (track.time_ns - t0) / 1e9, "azimuth_deg": p.azimuth_deg, "elevation_deg": p.elevation_deg,
-        "elevation_refracted_deg": p.elevation_refracted_deg, "range_km": p.range_m / 1e3,
-        "range_rate_km_s": p.range_rate_m_s / 1e3, "v_perp_km_s": p.v_perp_m_s / 1e3,
-        "point_ahead_urad": p.point_ahead_rad * 1e6, "point_ahead_exact_urad": p.point_ahead_exact_rad * 1e6,
-        "sun_separation_deg": np.degrees(p.sun_separation_rad), "sun_elevation_deg": p.sun_elevation_deg,
-        "sunlit": p.sunlit, "tracked": track.tracked, "satellite_latitude_deg": track.satellite_latitude_deg,
-        "satellite_longitude_deg": track.satellite_longitude_deg, "satellite_height_km": track.satellite_height_m / 1e3,
-    }
+
+    def geometry_columns(lo, hi):
+        return {
+            "t_s": (track.time_ns[lo:hi] - t0) / 1e9, "azimuth_deg": p.azimuth_deg[lo:hi],
+            "elevation_deg": p.elevation_deg[lo:hi], "elevation_refracted_deg": p.elevation_refracted_deg[lo:hi],
+            "range_km": p.range_m[lo:hi] / 1e3, "range_rate_km_s": p.range_rate_m_s[lo:hi] / 1e3,
+            "v_perp_km_s": p.v_perp_m_s[lo:hi] / 1e3, "point_ahead_urad": p.point_ahead_rad[lo:hi] * 1e6,
+            "point_ahead_exact_urad": p.point_ahead_exact_rad[lo:hi] * 1e6,
+            "sun_separation_deg": np.degrees(p.sun_separation_rad[lo:hi]), "sun_elevation_deg": p.sun_elevation_deg[lo:hi],
+            "sunlit": p.sunlit[lo:hi], "tracked": track.tracked[lo:hi],
+            "satellite_latitude_deg": track.satellite_latitude_deg[lo:hi],
+            "satellite_longitude_deg": track.satellite_longitude_deg[lo:hi],
+            "satellite_height_km": track.satellite_height_m[lo:hi] / 1e3,
+        }
+
     step = max(1, int(round(plan.rate_hz / config.plan.scene_rate_hz)))
     scene_index = np.arange(0, len(t), step)
     geometry_cfg = config.geometry
     base = geometry_cfg.base_joints_m()
     platform = geometry_cfg.platform_joints_m()
     base_q = quaternion_from_matrix(station.base_from_enu().T)
-    scene_q = quaternion_from_matrix(q[scene_index])
+    scene_q = quaternion_xyzw(t.alpha_rad[scene_index], t.beta_rad[scene_index], plan.convention)
+    scene_rotation = rotation_matrix(t.alpha_rad[scene_index], t.beta_rad[scene_index], plan.convention)
     limits = config.limits
     half_stroke = (limits.stroke_max_m - limits.stroke_min_m) / 2.0
 
@@ -266,11 +285,20 @@ def _channels(plan, config, station):
     beam = {"pose": beam_pose, "shaft_length": 2.0, "shaft_diameter": 0.02, "head_length": 0.15, "head_diameter": 0.06,
             "color": color(1.0, 0.1, 0.1, 0.9)}
 
+    # The constant entities are serialised once, with a placeholder for their timestamp.
+    stamp_mark = {"sec": -1, "nsec": -1}
+    stamp_text = json.dumps(stamp_mark)
+    constant_entities = ",".join(json.dumps(e, allow_nan=False) for e in (
+        entity(0, "hexapod_base", "base", [base_outline]),
+        entity(0, "platform", "platform", [platform_outline]),
+        entity(0, "platform", "beam", arrows=[beam]),
+    )).replace(json.dumps(_stamp(0)), stamp_text)
+
     def scene(lo, hi, plain):
         out = []
         for i in scene_index[lo:hi]:
             ns = int(t.time_ns[i])
-            top = t.position_m + platform @ q[i].T
+            top = t.position_m + platform @ scene_rotation[i // step].T
             margin = np.minimum(t.length_m[i] - limits.stroke_min_m, limits.stroke_max_m - t.length_m[i]) / half_stroke
             colours = []
             points = []
@@ -281,12 +309,10 @@ def _channels(plan, config, station):
                 colours += [rgba, rgba]
             legs_line = {"type": 2, "pose": identity, "thickness": 0.03, "scale_invariant": False, "points": points,
                          "color": color(1.0, 1.0, 1.0), "colors": colours, "indices": []}
-            out.append(json.dumps({"deletions": [], "entities": [
-                entity(ns, "hexapod_base", "base", [base_outline]),
-                entity(ns, "platform", "platform", [platform_outline]),
-                entity(ns, "hexapod_base", "legs", [legs_line]),
-                entity(ns, "platform", "beam", arrows=[beam]),
-            ]}, allow_nan=False).encode())
+            now = json.dumps(_stamp(ns))
+            legs_entity = json.dumps(entity(ns, "hexapod_base", "legs", [legs_line]), allow_nan=False)
+            out.append(('{"deletions": [], "entities": [' + constant_entities.replace(stamp_text, now) + ", "
+                        + legs_entity + "]}").encode())
         return out
 
     def fix(ns, frame, lat, lon, alt):
@@ -336,24 +362,33 @@ def _channels(plan, config, station):
     ]
 
 
-def _blocks(channels, plain):
-    """Yield ``(channel_indexes, log_times, payloads)`` for consecutive time blocks, merged in time order."""
+def _block_ranges(channels, block_ns):
+    """Yield ``(start, stop)`` of consecutive time blocks covering every channel's messages."""
     first = min(int(c.times[0]) for c in channels if len(c.times))
     last = max(int(c.times[-1]) for c in channels if len(c.times))
-    step = int(BLOCK_SECONDS * 1e9)
-    for block_start in range(first, last + 1, step):
-        ids, times, payloads = [], [], []
+    for start in range(first, last + 1, block_ns):
+        yield start, start + block_ns
+
+
+def _write_messages(writer, channels, ids, block_ns, plain):
+    """Encode and write all messages, block by block (one chunk per block on the fast path)."""
+    for start, stop in _block_ranges(channels, block_ns):
+        groups = []
         for k, channel in enumerate(channels):
-            lo, hi = np.searchsorted(channel.times, [block_start, block_start + step])
+            lo, hi = (int(v) for v in np.searchsorted(channel.times, [start, stop]))
             if hi > lo:
-                ids.append(np.full(hi - lo, k))
-                times.append(channel.times[lo:hi])
-                payloads += channel.encode(int(lo), int(hi), plain)
-        if not payloads:
+                groups.append((ids[k], channel.times[lo:hi], channel.encode(lo, hi, plain)))
+        if not groups:
             continue
-        ids, times = np.concatenate(ids), np.concatenate(times)
-        order = np.argsort(times, kind="stable")  # ties keep the channel order
-        yield ids[order], times[order], [payloads[i] for i in order]
+        if not plain:
+            writer.add_block(groups)
+            continue
+        # the reference path: every message through mcap's Writer, in time order
+        channel_ids = np.concatenate([np.full(len(t), c) for c, t, _ in groups])
+        times = np.concatenate([t for _, t, _ in groups])
+        payloads = [p for _, _, messages in groups for p in messages]
+        order = np.argsort(times, kind="stable")
+        writer.add_messages(channel_ids[order], times[order], [payloads[i] for i in order])
 
 
 def metadata_records(plan, config, station, element_set, earth_orientation, summary):
@@ -416,9 +451,8 @@ def write_plan(plan, config, station, element_set, earth_orientation, summary, p
         writer.add_attachment("config.toml", "application/toml", config.text.encode(), first)
         name = "elements.tle" if element_set.tle is not None else "elements.json"
         writer.add_attachment(name, "text/plain", (element_set.text + "\n").encode(), first)
-        id_array = np.array(ids, dtype=np.int64)
-        for channel_index, times, payloads in _blocks(channels, plain):
-            writer.add_messages(id_array[channel_index], times, payloads)
+        block_ns = int(1e9 * min(60.0, max(1.0, BLOCK_SAMPLES / plan.rate_hz)))
+        _write_messages(writer, channels, ids, block_ns, plain)
         writer.finish()
     return counts
 
