@@ -1,0 +1,343 @@
+"""`tracker plan` end to end: the MCAP file read back with the mcap reader, checked message by message."""
+
+import datetime as dt
+import json
+import math
+import os
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from helpers import tle_text
+from tracker.cli import main
+import tracker
+
+START = ["--start", "2026-12-14T00:00:00Z"]
+TOPICS = {
+    "/pass/geometry": "tracker.PassGeometry", "/platform/angles": "tracker.PlatformAngles",
+    "/hexapod/legs": "tracker.HexapodLegs", "/tf": "foxglove.FrameTransforms", "/hexapod/scene": "foxglove.SceneUpdate",
+    "/satellite/location": "foxglove.LocationFix", "/station/location": "foxglove.LocationFix",
+    "/events": "foxglove.Log",
+}
+
+
+def run(capsys, *args):
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code, out, err
+
+
+def _no_constants(name):
+    raise ValueError(f"JSON constant {name} in a message")
+
+
+def read_all(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = [(channel.topic, schema, message) for schema, channel, message in
+                    reader.iter_messages(log_time_order=False)]
+        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        attachments = {a.name: a.data for a in reader.iter_attachments()}
+    return summary, messages, metadata, attachments
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("plan")
+    path = folder / "pass.mcap"
+    with pytest.raises(SystemExit) as info:
+        main(["plan", *START, "--out", str(path), "--json"])
+    assert info.value.code == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def decoded(recording):
+    summary, messages, metadata, attachments = read_all(recording)
+    by_topic = {}
+    for topic, schema, message in messages:
+        by_topic.setdefault(topic, []).append((message.log_time, message.publish_time,
+                                                json.loads(message.data, parse_constant=_no_constants), schema))
+    return summary, by_topic, metadata, attachments
+
+
+def test_channels_schemas_and_encodings(decoded):
+    summary, by_topic, _, _ = decoded
+    channels = {c.topic: c for c in summary.channels.values()}
+    assert set(channels) == set(TOPICS)
+    for topic, channel in channels.items():
+        schema = summary.schemas[channel.schema_id]
+        assert channel.message_encoding == "json"
+        assert schema.encoding == "jsonschema"
+        assert schema.name == TOPICS[topic]
+        assert summary.statistics.channel_message_counts[channel.id] == len(by_topic[topic])
+    assert summary.statistics.chunk_count >= 1
+    assert all(i.compression == "zstd" for i in summary.chunk_indexes)
+
+
+def test_every_message_validates_against_its_schema(decoded):
+    summary, by_topic, _, _ = decoded
+    for topic, messages in by_topic.items():
+        schema = json.loads(messages[0][3].data)
+        validator = jsonschema.validators.validator_for(schema)(schema)
+        stride = 1 if len(messages) < 500 else 7  # every 7th message of the big channels keeps this quick
+        for _, _, message, _ in messages[::stride]:
+            validator.validate(message)
+
+
+def test_foxglove_schemas_are_the_published_ones(decoded):
+    from tracker.recording import foxglove_schema
+
+    summary, _, _, _ = decoded
+    for schema in summary.schemas.values():
+        if schema.name.startswith("foxglove."):
+            published = json.loads(foxglove_schema(schema.name))
+            assert json.loads(schema.data) == published
+            assert published["title"] == schema.name
+
+
+def test_counts_and_rates(decoded):
+    _, by_topic, metadata, _ = decoded
+    summary = json.loads(metadata["pass"]["summary"])
+    samples = summary["tracked"]["samples"]
+    assert len(by_topic["/hexapod/legs"]) == len(by_topic["/platform/angles"]) == samples
+    legs_t = np.array([t for t, _, _, _ in by_topic["/hexapod/legs"]])
+    assert np.all(np.diff(legs_t) == 20_000_000)  # 50 Hz, exact ns
+    scene_t = np.array([t for t, _, _, _ in by_topic["/hexapod/scene"]])
+    assert np.all(np.diff(scene_t) == 100_000_000)  # 10 Hz
+    assert len(by_topic["/tf"]) == len(scene_t)
+    geometry_t = np.array([t for t, _, _, _ in by_topic["/pass/geometry"]])
+    assert np.all(np.diff(geometry_t) == 100_000_000)
+    rise = dt.datetime.fromisoformat(summary["pass"]["rise_utc"].replace("Z", "+00:00"))
+    duration = summary["pass"]["duration_s"]
+    assert abs(len(geometry_t) - duration * 10) <= 1
+    assert len(by_topic["/station/location"]) == 1
+    assert len(by_topic["/satellite/location"]) == len(geometry_t)
+    assert geometry_t[0] >= (rise - dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)).total_seconds() * 1e9
+
+
+def test_times_are_monotonic_and_log_equals_publish(decoded):
+    _, by_topic, _, _ = decoded
+    for topic, messages in by_topic.items():
+        t = np.array([m[0] for m in messages])
+        assert np.all(np.diff(t) >= 0), topic
+        assert all(log == publish for log, publish, _, _ in messages)
+    for topic in ("/tf", "/hexapod/scene", "/satellite/location", "/events"):
+        for log, _, message, _ in by_topic[topic][:50]:
+            stamp = message["transforms"][0]["timestamp"] if topic == "/tf" else (
+                message["entities"][0]["timestamp"] if topic == "/hexapod/scene" else message["timestamp"])
+            assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == log
+
+
+def _paper_joints(radius, separation):
+    angles = np.array([separation, 2 * np.pi / 3 - separation, 2 * np.pi / 3 + separation, 4 * np.pi / 3 - separation,
+                       4 * np.pi / 3 + separation, -separation])
+    return np.stack([radius * np.cos(angles), radius * np.sin(angles), np.zeros(6)], -1)
+
+
+def test_leg_lengths_are_the_inverse_kinematics_of_the_recorded_angles(decoded):
+    _, by_topic, _, _ = decoded
+    base = _paper_joints(1.5, np.pi / 6)
+    platform = _paper_joints(1.0, np.pi / 12)
+    for (t1, _, angles, _), (t2, _, legs, _) in zip(by_topic["/platform/angles"][::5], by_topic["/hexapod/legs"][::5]):
+        assert t1 == t2 and angles["convention"] == "tilt"
+        a, b = angles["alpha_rad"], angles["beta_rad"]
+        ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+        rz = np.array([[ca, -sa, 0], [sa, ca, 0], [0, 0, 1]])
+        rx = np.array([[1, 0, 0], [0, cb, -sb], [0, sb, cb]])
+        q = rz @ rx @ rz.T
+        r = np.array(angles["position_m"])
+        lengths = np.linalg.norm(r + platform @ q.T - base, axis=1) * 1e3
+        # angles are recorded to 1e-10 rad and lengths to 1e-4 mm
+        assert np.max(np.abs(lengths - legs["length_mm"])) < 2e-4
+        lower, upper = np.array(legs["lower_mm"]), np.array(legs["upper_mm"])
+        assert np.all(lower <= np.array(legs["length_mm"])) and np.all(np.array(legs["length_mm"]) <= upper)
+        assert np.allclose(upper - lower, 2 * np.array(legs["envelope_worst_mm"]), atol=2e-4)
+        assert np.all(np.array(legs["envelope_rss_mm"]) <= np.array(legs["envelope_worst_mm"]) + 1e-4)
+
+
+def test_velocities_are_the_derivatives_of_the_lengths(decoded):
+    _, by_topic, _, _ = decoded
+    t = np.array([m[0] for m in by_topic["/hexapod/legs"]]) / 1e9
+    c = np.array([m[2]["length_mm"] for m in by_topic["/hexapod/legs"]])
+    v = np.array([m[2]["velocity_mm_s"] for m in by_topic["/hexapod/legs"]])
+    a = np.array([m[2]["acceleration_mm_s2"] for m in by_topic["/hexapod/legs"]])
+    # trapezoid integration of the recorded velocity gives back the recorded lengths
+    integrated = c[0] + np.concatenate([[np.zeros(6)], np.cumsum((v[1:] + v[:-1]) / 2 * np.diff(t)[:, None], axis=0)])
+    assert np.max(np.abs(integrated - c)) < 0.05  # mm, over ~76 s
+    integrated_v = v[0] + np.concatenate([[np.zeros(6)], np.cumsum((a[1:] + a[:-1]) / 2 * np.diff(t)[:, None], axis=0)])
+    assert np.max(np.abs(integrated_v - v)) < 0.05  # mm/s
+
+
+def test_singular_poses_of_the_paper_geometry_are_reported(decoded):
+    _, by_topic, metadata, _ = decoded
+    summary = json.loads(metadata["pass"]["summary"])
+    kinds = {v["kind"] for v in summary["violations"]}
+    assert "SINGULAR" in kinds  # the tilt form's singular ring near beta = 0.29 rad is crossed
+    assert any("singular" in w for w in summary["warnings"])
+    legs = [m[2] for m in by_topic["/hexapod/legs"]]
+    flagged = [m for m in legs if m["pose_flags"] & 16]
+    assert flagged and all(m["jacobian_condition"] > 100 for m in flagged)
+    assert all(not any(m["within_limits"]) for m in flagged)
+    events = [m[2]["message"] for m in by_topic["/events"]]
+    assert any(e.startswith("SINGULAR pose begins") for e in events)
+    for expected in ("rise above", "entering the workspace", "culmination", "leaving the workspace", "set below"):
+        assert any(e.startswith(expected) for e in events), expected
+
+
+def test_metadata_and_attachments(decoded):
+    _, _, metadata, attachments = decoded
+    tool = metadata["tracker"]
+    assert tool["tool"] == f"tracker {tracker.__version__}"
+    assert "Skyfield" in tool["earth_orientation"] and "Hermite" in tool["interpolation"]
+    inputs = metadata["inputs"]
+    for key in ("element_set", "station", "platform", "error_budget", "limits"):
+        assert inputs[key]
+    assert "1 99350U" in inputs["element_set"]
+    assert json.loads(inputs["platform"])["base_radius_m"] == 1.5
+    from tracker.config import shipped_config_text
+
+    assert attachments["config.toml"].decode() == shipped_config_text()
+    assert b"1 99350U" in attachments["elements.tle"]
+
+
+def test_read_trajectory_and_csv_round_trip(recording, tmp_path, capsys):
+    from tracker.export import read_csv
+
+    trj = tracker.read_trajectory(recording)
+    assert trj.length_mm.shape == (len(trj.time_ns), 6) and trj.convention == "tilt"
+    assert np.all(np.diff(trj.time_ns) == 20_000_000)
+    csv_path = tmp_path / "legs.csv"
+    code, out, _ = run(capsys, "export", str(recording), "--csv", str(csv_path))
+    assert code == 0 and f"{len(trj.time_ns)} setpoints" in out
+    time_ns, t_s, length, velocity = read_csv(csv_path)
+    assert np.array_equal(time_ns, trj.time_ns)
+    assert np.allclose(t_s, (trj.time_ns - trj.time_ns[0]) / 1e9, atol=1e-9)
+    assert np.allclose(length, trj.length_mm, atol=5e-5) and np.allclose(velocity, trj.velocity_mm_s, atol=5e-5)
+    # resampled at 200 Hz: the recorded samples come back where the grids meet, and between them the
+    # Hermite setpoints stay within the curvature of the trajectory
+    code, _, _ = run(capsys, "export", str(recording), "--csv", str(tmp_path / "r.csv"), "--rate", "200")
+    r_ns, _, r_len, r_vel = read_csv(tmp_path / "r.csv")
+    assert np.all(np.diff(r_ns) == 5_000_000)
+    common = np.isin(r_ns, trj.time_ns)
+    assert common.sum() == len(trj.time_ns)
+    assert np.allclose(r_len[common], trj.length_mm, atol=5e-5)
+    assert np.max(np.abs(np.diff(r_len, axis=0))) < np.max(np.abs(trj.velocity_mm_s)) * 0.005 + 1e-3
+
+
+def test_deterministic_bytes(tmp_path, capsys):
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    for path in (a, b):
+        code, _, _ = run(capsys, "plan", *START, "--rate", "10", "--out", str(path))
+        assert code == 0
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_fast_and_plain_writers_record_the_same_messages(tmp_path, capsys):
+    fast, plain = tmp_path / "fast.mcap", tmp_path / "plain.mcap"
+    run(capsys, "plan", *START, "--rate", "20", "--out", str(fast))
+    run(capsys, "plan", *START, "--rate", "20", "--out", str(plain), "--plain-writer")
+    _, m1, meta1, att1 = read_all(fast)
+    _, m2, meta2, att2 = read_all(plain)
+    key = lambda m: (m[2].log_time, m[0])  # noqa: E731
+    m1, m2 = sorted(m1, key=key), sorted(m2, key=key)
+    assert [(t, m.log_time) for t, _, m in m1] == [(t, m.log_time) for t, _, m in m2]
+    for (_, _, x), (_, _, y) in zip(m1, m2):
+        assert json.loads(x.data) == json.loads(y.data)
+    assert meta1 == meta2 and att1 == att2
+
+
+def test_interpolated_plan_matches_skyfield_at_every_sample(tmp_path, capsys):
+    fast, exact = tmp_path / "fast.mcap", tmp_path / "exact.mcap"
+    run(capsys, "plan", *START, "--rate", "5", "--out", str(fast))
+    run(capsys, "plan", *START, "--rate", "5", "--out", str(exact), "--no-interpolation")
+    a, b = tracker.read_trajectory(fast), tracker.read_trajectory(exact)
+    assert np.array_equal(a.time_ns, b.time_ns)
+    assert np.max(np.abs(a.alpha_rad - b.alpha_rad)) < 1e-6 and np.max(np.abs(a.beta_rad - b.beta_rad)) < 1e-6
+    assert "Skyfield at every sample" in b.metadata["tracker"]["interpolation"]
+
+
+def test_strict_exit_and_limits_from_config(tmp_path, capsys):
+    from tracker.config import shipped_config_text
+
+    config = tmp_path / "tight.toml"
+    config.write_text(shipped_config_text().replace("speed_max_mm_s = 100.0", "speed_max_mm_s = 5.0")
+                      .replace("condition_max = 100.0", "condition_max = 1e9"))
+    out_path = tmp_path / "t.mcap"
+    code, out, _ = run(capsys, "plan", *START, "--config", str(config), "--rate", "10", "--out", str(out_path),
+                       "--json", "--strict")
+    doc = json.loads(out)
+    assert code == 1
+    speed = [v for v in doc["violations"] if v["kind"] == "SPEED"]
+    assert speed and all(1 <= v["leg"] <= 6 and v["worst"] > 5.0 for v in speed)
+    assert out_path.exists()  # the file is written; --strict only sets the exit status
+    code, out, _ = run(capsys, "plan", *START, "--config", str(config), "--rate", "10", "--out", str(out_path))
+    assert code == 0 and "LIMIT VIOLATIONS" in out and "SPEED leg" in out
+
+
+def test_paper_convention_yaws_the_platform(tmp_path, capsys):
+    path = tmp_path / "p.mcap"
+    code, out, _ = run(capsys, "plan", *START, "--orientation", "paper", "--rate", "10", "--out", str(path), "--json")
+    trj = tracker.read_trajectory(path)
+    assert trj.convention == "paper" and np.allclose(trj.yaw_rad, trj.alpha_rad)
+    assert json.loads(out)["orientation"] == "paper"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--start", "2026-12-14T00:00:00Z", "--station", "-89.9,0,0"], "no pass of CUBESAT-350 (SYNTHETIC) enters the workspace"),
+    (["--start", "2026-12-14T00:00:00Z", "--pass", "9"], "no pass 9: 2 pass(es)"),
+    (["--start", "2026-12-14T00:00:00Z", "--satellite", "HUBBLE"], "no satellite 'HUBBLE'"),
+    (["--start", "2027-03-01T00:00:00Z"], "beyond the 14-day limit"),
+    (["--start", "2026-12-14T00:00:00Z", "--rate", "0"], "--rate: must be within (0, 10000] Hz"),
+    (["--start", "2026-12-14T00:00:00Z", "--config", "{d}/bad.toml"], "bad.toml:2: limits.stroke_min_mm: must be > 0"),
+    (["--start", "2026-12-14T00:00:00Z", "--tle", "{d}/multi.tle"], "holds 2 satellites"),
+])
+def test_error_paths_leave_no_file(tmp_path, capsys, monkeypatch, args, message):
+    (tmp_path / "bad.toml").write_text("[limits]\nstroke_min_mm = -3\n[station]\nlatitude_deg=1\nlongitude_deg=1\n"
+                                       "height_m=1\n")
+    (tmp_path / "multi.tle").write_text(tle_text() + tle_text(name="OTHER", number=99351))
+    monkeypatch.chdir(tmp_path)
+    args = [a.replace("{d}", str(tmp_path)) for a in args]
+    code, out, err = run(capsys, "plan", *args)
+    assert code == 2
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "pass.mcap").exists()
+    assert not list(tmp_path.glob(".pass.mcap*"))
+
+
+def test_a_failure_while_writing_leaves_no_partial_file(tmp_path, monkeypatch):
+    from tracker import recording
+
+    target = tmp_path / "pass.mcap"
+    target.write_bytes(b"previous")
+
+    def explode(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(recording, "_write_messages", explode)
+    with pytest.raises(SystemExit) as info:
+        main(["plan", *START, "--rate", "5", "--out", str(target)])
+    assert info.value.code == 130
+    assert target.read_bytes() == b"previous"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pass.mcap"]
+
+
+def test_export_rejects_what_is_not_a_recording(tmp_path, capsys):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    code, _, err = run(capsys, "export", str(junk), "--csv", str(tmp_path / "x.csv"))
+    assert code == 2 and "junk.mcap: not a readable MCAP file" in err
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_default_output_in_the_current_folder_and_no_progress_bar_off_a_terminal(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = run(capsys, "plan", *START, "--rate", "5")
+    assert code == 0 and (tmp_path / "pass.mcap").stat().st_size > 0
+    assert err == ""
+    assert "Entry pose (pre-position here)" in out and "Wrote pass.mcap" in out
