@@ -82,6 +82,16 @@ def test_geometric_direction_matches_skyfield_altaz(world, pass_window):
     assert np.array_equal(lit, ours.shadow_margin_m > 0)
 
 
+def test_the_search_route_gives_the_same_positions(world, pass_window):
+    from tracker.orbit import topocentric_enu_m
+
+    config, orientation, ephemeris, _, sat = world
+    offsets = np.linspace(*pass_window, 30)
+    full = sample_geometry(sat, config.station, orientation, ephemeris, SAMPLE_EPOCH, offsets).position_enu_m
+    light = topocentric_enu_m(sat, config.station, orientation, SAMPLE_EPOCH, offsets)
+    assert np.max(np.linalg.norm(full - light, axis=1)) < 1e-6
+
+
 def test_velocity_is_the_derivative_of_position(world, pass_window):
     from skyfield.api import wgs84
     from skyfield.framelib import itrs

@@ -173,6 +173,21 @@ def _teme_km(sat, t, shift_s):
     return r, v
 
 
+def topocentric_enu_m(sat, station, orientation, origin_utc, offset_s):
+    """Return the geometric topocentric position ``(N, 3)`` on ENU axes, metres: the cheap route for
+    searches (no light time, no Sun); the same numbers as :func:`sample_geometry`'s ``position_enu_m``."""
+    from skyfield.framelib import itrs
+    from skyfield.sgp4lib import TEME
+
+    offset_s = np.atleast_1d(np.asarray(offset_s, dtype=float))
+    t = times(orientation.timescale, origin_utc, offset_s)
+    r_itrs = itrs.rotation_at(t)
+    itrs_from_teme = np.einsum("ijn,kjn->ikn", r_itrs, TEME.rotation_at(t))  # R_itrs R_teme^T
+    r, _ = _teme_km(sat, t, 0.0)
+    station_itrs = itrs_from_geodetic_m(station.latitude_deg, station.longitude_deg, station.height_m)
+    return (_mxv(itrs_from_teme, r * 1e3) - station_itrs) @ station.enu_from_itrs().T
+
+
 def sample_geometry(sat, station, orientation, ephemeris, origin_utc, offset_s):
     """Return :class:`Geometry` with Skyfield evaluated at every one of ``offset_s``.
 

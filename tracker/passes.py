@@ -2,9 +2,10 @@
 which the commanded boresight is within the hexapod's tilt limit.
 
 Search as Skyfield's ``searchlib`` does it: sample on a grid, then refine brackets as arrays.
-Elevation is sampled every ``SEARCH_STEP_S``; every local maximum of the samples is refined by
-golden-section search (a pass shorter than the step is still found, because each pass is one
-maximum of the elevation), then rise and set by bisection to ``TIME_TOLERANCE_S``.
+Elevation is sampled every ``SEARCH_STEP_S``; every local maximum of the samples is refined (a pass
+shorter than the step is still found, because each pass is one maximum of the elevation), then rise
+and set are bracketed to ``TIME_TOLERANCE_S``; each refinement round evaluates many times of all
+passes in one Skyfield call, since a call costs ~1.5 ms however few times it holds.
 """
 
 from dataclasses import dataclass
@@ -13,14 +14,14 @@ from typing import Optional
 
 import numpy as np
 
-from .orbit import geometry, sample_geometry
+from .orbit import geometry, sample_geometry, topocentric_enu_m
 from .pointing import pointing
 from .station import azimuth_elevation_deg
 
-SEARCH_STEP_S = 20.0
+SEARCH_STEP_S = 30.0
 TIME_TOLERANCE_S = 1e-3
 STATISTICS_STEP_S = 1.0
-_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+STATISTICS_GEOMETRY_STEP_S = 5.0  # Skyfield step behind the 1 s statistics: ~1e-6 rad, ample for degrees
 
 
 @dataclass(frozen=True)
@@ -50,8 +51,8 @@ class Pass:
 
 
 def _elevation(context, offsets):
-    g = sample_geometry(*context, np.atleast_1d(offsets))
-    return azimuth_elevation_deg(g.position_enu_m)[1]
+    sat, station, orientation, _, origin = context
+    return azimuth_elevation_deg(topocentric_enu_m(sat, station, orientation, origin, np.atleast_1d(offsets)))[1]
 
 
 def _commanded_beta(context, station, settings, offsets):
@@ -59,42 +60,49 @@ def _commanded_beta(context, station, settings, offsets):
     return np.abs(pointing(g, station, settings.command, settings.refraction).beta_rad)
 
 
-def _golden_maxima(f, low, high, iterations=40):
-    """Vectorised golden-section search for the maxima of ``f`` in ``[low, high]`` (arrays)."""
-    a, b = np.array(low, dtype=float), np.array(high, dtype=float)
-    c = b - _GOLDEN * (b - a)
-    d = a + _GOLDEN * (b - a)
-    fc, fd = f(c), f(d)
-    for _ in range(iterations):
-        left = fc > fd
-        b = np.where(left, d, b)
-        a = np.where(left, a, c)
-        c_new = b - _GOLDEN * (b - a)
-        d_new = a + _GOLDEN * (b - a)
-        # one of the two interior points is reused; evaluating both keeps it simple and vectorised
-        c, d = c_new, d_new
-        fc, fd = f(np.concatenate([c, d])).reshape(2, -1)
-        if np.max(b - a) < TIME_TOLERANCE_S:
-            break
-    x = (a + b) / 2.0
-    return x, f(x)
+def _sections(low, high, points):
+    """Return ``(M, points)`` times spread evenly over each bracket ``[low, high]`` (ends included)."""
+    fraction = np.linspace(0.0, 1.0, points)
+    return low[:, None] + (high - low)[:, None] * fraction[None, :]
 
 
-def _bisect(f, low, high, target, side="middle"):
-    """Vectorised bisection: times where ``f`` crosses ``target`` between ``low`` and ``high``.
+def _refine_maxima(f, low, high, points=33):
+    """Vectorised search for the maxima of ``f`` in the brackets ``[low, high]`` (arrays).
 
-    ``f(low) - target`` and ``f(high) - target`` must have opposite signs, elementwise. Returns the
-    middle of the final bracket, or its ``"low"`` or ``"high"`` end (the side that keeps the sign of
-    ``f(low)`` or ``f(high)``): a window edge that is surely inside the window.
+    Each round evaluates ``f`` at ``points`` times in every bracket in one call and keeps the two
+    sections around the largest value: the brackets shrink 16-fold a round, so a 40 s bracket is
+    below the 1 ms tolerance in four rounds (four Skyfield calls instead of forty for golden section).
     """
     a, b = np.array(low, dtype=float), np.array(high, dtype=float)
-    fa = f(a) - target
+    while True:
+        t = _sections(a, b, points)
+        values = f(t.ravel()).reshape(t.shape)
+        best = np.argmax(values, axis=1)
+        rows = np.arange(len(a))
+        if np.max(b - a) < TIME_TOLERANCE_S:
+            return t[rows, best], values[rows, best]
+        a = t[rows, np.maximum(best - 1, 0)]
+        b = t[rows, np.minimum(best + 1, points - 1)]
+
+
+def _bisect(f, low, high, target, side="middle", points=33):
+    """Vectorised root bracketing: times where ``f`` crosses ``target`` between ``low`` and ``high``.
+
+    ``f(low) - target`` and ``f(high) - target`` must have opposite signs, elementwise. Each round
+    evaluates ``points`` times per bracket in one call and keeps the section holding the sign change
+    (32-fold a round). Returns the middle of the final bracket, or its ``"low"`` or ``"high"`` end
+    (the side that keeps the sign of ``f(low)`` or ``f(high)``): a window edge surely inside the window.
+    """
+    a, b = np.array(low, dtype=float), np.array(high, dtype=float)
+    sign_low = np.sign(f(a) - target)
     while np.max(b - a) > TIME_TOLERANCE_S:
-        m = (a + b) / 2.0
-        fm = f(m) - target
-        same = np.sign(fm) == np.sign(fa)
-        a, fa = np.where(same, m, a), np.where(same, fm, fa)
-        b = np.where(same, b, m)
+        t = _sections(a, b, points)
+        values = np.sign(f(t[:, 1:-1].ravel()) - target).reshape(len(a), points - 2)
+        changed = values != sign_low[:, None]
+        # the first section whose end has left the sign of f(low)
+        first = np.where(changed.any(axis=1), np.argmax(changed, axis=1) + 1, points - 1)
+        rows = np.arange(len(a))
+        a, b = t[rows, first - 1], t[rows, first]
     return {"middle": (a + b) / 2.0, "low": a, "high": b}[side]
 
 
@@ -109,14 +117,14 @@ def find_passes(sat, element_set, station, orientation, ephemeris, start_utc, en
     origin = start_utc.replace(microsecond=0)
     context = (sat, station, orientation, ephemeris, origin)
     span = (end_utc - origin).total_seconds()
-    margin = 1800.0  # a whole pass on either side, so passes under way at the edges are complete
+    margin = 1500.0  # a whole LEO pass on either side, so passes under way at the edges are complete
     grid = np.arange(-margin, span + margin + SEARCH_STEP_S, SEARCH_STEP_S)
     el = _elevation(context, grid)
     interior = np.arange(1, len(grid) - 1)
     peaks = interior[(el[interior] >= el[interior - 1]) & (el[interior] > el[interior + 1]) & (el[interior] > -30.0)]
     if len(peaks) == 0:
         return []
-    t_max, el_max = _golden_maxima(lambda t: _elevation(context, t), grid[peaks - 1], grid[peaks + 1])
+    t_max, el_max = _refine_maxima(lambda t: _elevation(context, t), grid[peaks - 1], grid[peaks + 1])
     keep = el_max > mask
     peaks, t_max, el_max = peaks[keep], t_max[keep], el_max[keep]
     if len(peaks) == 0:
@@ -155,7 +163,7 @@ def _describe(context, element_set, station, settings, beta_max_rad, origin, ris
         track_start = float(_bisect(lambda t: -f(t), np.array([rise]), np.array([culm]), -beta_max_rad, "high")[0])
         track_end = float(_bisect(f, np.array([culm]), np.array([set_]), beta_max_rad, "low")[0])
     offsets = np.linspace(rise, set_, max(int((set_ - rise) / STATISTICS_STEP_S) + 1, 3))
-    g = geometry(*context, offsets, min(STATISTICS_STEP_S, 1.0))
+    g = geometry(*context, offsets, STATISTICS_GEOMETRY_STEP_S)
     p = pointing(g, station, settings.command, settings.refraction)
     culm_p = pointing(sample_geometry(*context, np.array([culm])), station, settings.command, settings.refraction)
     return Pass(

@@ -294,23 +294,29 @@ def _channels(plan, config, station):
         entity(0, "platform", "beam", arrows=[beam]),
     )).replace(json.dumps(_stamp(0)), stamp_text)
 
+    # The legs entity is a template: its 12 points and 12 colours are formatted into it (json.dumps of
+    # the nested dictionaries cost ~100 us a message).
+    point = '{"x": %r, "y": %r, "z": %r}'
+    rgba = '{"r": %r, "g": %r, "b": 0.1, "a": 1.0}'
+    legs_template = json.dumps(entity(0, "hexapod_base", "legs", [{
+        "type": 2, "pose": identity, "thickness": 0.03, "scale_invariant": False, "points": ["@P"],
+        "color": color(1.0, 1.0, 1.0), "colors": ["@C"], "indices": []}])).replace(json.dumps(_stamp(0)), stamp_text)
+    legs_template = legs_template.replace('"@P"', ", ".join([point] * 12)).replace('"@C"', ", ".join([rgba] * 12))
+    base_points = [tuple(map(float, b)) for b in base]
+
     def scene(lo, hi, plain):
         out = []
         for i in scene_index[lo:hi]:
             ns = int(t.time_ns[i])
-            top = t.position_m + platform @ scene_rotation[i // step].T
-            margin = np.minimum(t.length_m[i] - limits.stroke_min_m, limits.stroke_max_m - t.length_m[i]) / half_stroke
-            colours = []
-            points = []
+            top = (t.position_m + platform @ scene_rotation[i // step].T).tolist()
+            margin = np.clip(np.minimum(t.length_m[i] - limits.stroke_min_m, limits.stroke_max_m - t.length_m[i])
+                             / half_stroke, 0.0, 1.0).tolist()
+            points, colours = [], []
             for leg in range(6):
-                m = float(np.clip(margin[leg], 0.0, 1.0))
-                rgba = color(1.0 - m, m, 0.1)
-                points += [dict(zip("xyz", map(float, base[leg]))), dict(zip("xyz", map(float, top[leg])))]
-                colours += [rgba, rgba]
-            legs_line = {"type": 2, "pose": identity, "thickness": 0.03, "scale_invariant": False, "points": points,
-                         "color": color(1.0, 1.0, 1.0), "colors": colours, "indices": []}
+                points += [*base_points[leg], *top[leg]]
+                colours += [1.0 - margin[leg], margin[leg]] * 2
             now = json.dumps(_stamp(ns))
-            legs_entity = json.dumps(entity(ns, "hexapod_base", "legs", [legs_line]), allow_nan=False)
+            legs_entity = (legs_template % (*points, *colours)).replace(stamp_text, now)
             out.append(('{"deletions": [], "entities": [' + constant_entities.replace(stamp_text, now) + ", "
                         + legs_entity + "]}").encode())
         return out

@@ -1,0 +1,137 @@
+"""Benchmark `tracker plan` on a ten-minute tracked pass at 10, 100 and 1000 Hz, against the naive way.
+
+The naive way is the same job done plainly: Skyfield at every sample (no interpolation), json.dumps per
+message, and mcap's Writer.add_message per message (`tracker plan --no-interpolation --plain-writer`).
+Each run is a fresh process, timed whole (imports included); peak memory is the child's max RSS.
+
+    python benchmarks/bench_plan.py                 # all rates, both ways (the naive 1 kHz run takes minutes)
+    python benchmarks/bench_plan.py --rates 10 100  # a subset
+    python benchmarks/bench_plan.py --parts         # also the per-message costs behind the design
+
+Targets (README): 100 Hz under 2 s, 1 kHz under 10 s and 600 MB, at least 5x faster than the naive way.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from scenario import write_scenario  # noqa: E402
+
+PASS = ["--start", "2026-12-14T00:00:00Z", "--pass", "5"]
+
+
+def run(args, out):
+    """Run ``python -m tracker plan ...``; return (seconds, peak RSS in MB, file size in MB, summary)."""
+    command = [sys.executable, "-m", "tracker", "plan", *args, "--out", str(out), "--json"]
+    start = time.perf_counter()
+    child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    stdout = child.stdout.read()
+    stderr = child.stderr.read()
+    _, status, usage = os.wait4(child.pid, 0)
+    seconds = time.perf_counter() - start
+    if os.waitstatus_to_exitcode(status) not in (0, 1):
+        raise SystemExit(f"plan failed: {stderr.decode()}")
+    return seconds, usage.ru_maxrss / 1024.0, out.stat().st_size / 1e6, json.loads(stdout)
+
+
+def parts():
+    """Per-message costs: json.dumps vs tracker.fastjson, mcap Writer vs tracker.mcapwriter, Skyfield vs Hermite."""
+    import io
+
+    import numpy as np
+    from mcap.writer import Writer
+
+    from tracker.mcapwriter import BulkWriter
+    from tracker.recording import LEGS
+
+    n = 20000
+    rng = np.random.default_rng(1)
+    columns = {f.name: (rng.normal(800, 100, (n, 6)) if f.size else rng.normal(0, 100, n)) for f in LEGS.fields}
+    columns["within_limits"] = rng.random((n, 6)) > 0.5
+    columns["flags"] = rng.integers(0, 8, (n, 6))
+    columns["pose_flags"] = rng.integers(0, 64, n)
+    t = time.perf_counter()
+    matrix = LEGS.encode_matrix(columns)
+    fast = (time.perf_counter() - t) / n
+    rows = [{k: (v[i].tolist()) for k, v in columns.items()} for i in range(n)]
+    t = time.perf_counter()
+    payloads = [json.dumps(r).encode() for r in rows]
+    slow = (time.perf_counter() - t) / n
+    print(f"encode one /hexapod/legs message: json.dumps {slow * 1e6:.1f} us, fastjson {fast * 1e6:.2f} us "
+          f"({slow / fast:.0f}x)")
+    times = np.arange(n, dtype=np.int64) * 1_000_000
+    stream = io.BytesIO()
+    writer = Writer(stream)
+    writer.start()
+    channel = writer.register_channel("/x", "json", writer.register_schema("x", "jsonschema", b"{}"))
+    t = time.perf_counter()
+    for ns, p in zip(times.tolist(), payloads):
+        writer.add_message(channel, ns, p, ns)
+    writer.finish()
+    slow = (time.perf_counter() - t) / n
+    stream = io.BytesIO()
+    bulk = BulkWriter(stream)
+    bulk.start()
+    channel = bulk.register_channel("/x", "json", bulk.register_schema("x", "jsonschema", b"{}"))
+    t = time.perf_counter()
+    for k in range(0, n, 3000):
+        bulk.add_block([(channel, times[k:k + 3000], matrix[k:k + 3000])])
+    bulk.finish()
+    fast = (time.perf_counter() - t) / n
+    print(f"write one message: mcap Writer.add_message {slow * 1e6:.1f} us, BulkWriter {fast * 1e6:.2f} us "
+          f"({slow / fast:.0f}x)")
+    import datetime as dt
+
+    from tracker.config import load_config
+    from tracker.elements import parse_elements
+    from tracker.orbit import builtin_earth_orientation, geometry, load_ephemeris, sample_geometry, satellite
+    from tracker.paperdata import shipped_file
+
+    config = load_config()
+    orientation = builtin_earth_orientation()
+    ephemeris = load_ephemeris()
+    sat = satellite(parse_elements(shipped_file("cubesat-350km.tle").read_text(), "s")[0], orientation.timescale)
+    epoch = dt.datetime(2026, 12, 14, tzinfo=dt.timezone.utc)
+    offsets = np.arange(5948.0, 6008.0, 0.01)
+    t = time.perf_counter()
+    sample_geometry(sat, config.station, orientation, ephemeris, epoch, offsets)
+    slow = (time.perf_counter() - t) / len(offsets)
+    t = time.perf_counter()
+    geometry(sat, config.station, orientation, ephemeris, epoch, offsets, 1.0)
+    fast = (time.perf_counter() - t) / len(offsets)
+    print(f"geometry of one sample: Skyfield {slow * 1e6:.1f} us, 1-s Skyfield + Hermite {fast * 1e6:.2f} us "
+          f"({slow / fast:.0f}x)")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rates", type=float, nargs="+", default=[10.0, 100.0, 1000.0])
+    parser.add_argument("--no-naive", action="store_true", help="skip the naive runs")
+    parser.add_argument("--parts", action="store_true", help="also time the pieces")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        config, tle = write_scenario(folder)
+        common = ["--config", str(config), "--tle", str(tle), *PASS]
+        print(f"{'rate':>6}  {'tracked':>8}  {'samples':>8}  {'tracker':>9}  {'peak':>8}  {'file':>8}  "
+              f"{'naive':>9}  {'peak':>8}  {'file':>8}  {'speed-up':>8}")
+        for rate in args.rates:
+            seconds, rss, size, summary = run([*common, "--rate", f"{rate:g}"], Path(folder) / "fast.mcap")
+            line = (f"{rate:>6g}  {summary['tracked']['duration_s']:>7.1f}s  {summary['tracked']['samples']:>8d}  "
+                    f"{seconds:>8.2f}s  {rss:>6.0f}MB  {size:>6.1f}MB")
+            if not args.no_naive:
+                naive, naive_rss, naive_size, _ = run([*common, "--rate", f"{rate:g}", "--no-interpolation",
+                                                       "--plain-writer"], Path(folder) / "naive.mcap")
+                line += f"  {naive:>8.2f}s  {naive_rss:>6.0f}MB  {naive_size:>6.1f}MB  {naive / seconds:>7.1f}x"
+            print(line, flush=True)
+    if args.parts:
+        parts()
+
+
+if __name__ == "__main__":
+    main()
