@@ -10,7 +10,6 @@ Unknown keys are errors (a typo must not silently fall back to a default). The s
 """
 
 from dataclasses import dataclass
-from importlib import resources
 import math
 from pathlib import Path
 import re
@@ -22,6 +21,7 @@ from .kinematics import PlatformGeometry
 from .limits import Limits
 from .orientation import Orientation
 from .paperdata import table1_budget
+from .shipped import shipped_file
 from .station import Station, Weather
 
 try:
@@ -204,7 +204,7 @@ def _resolve(reader, key, base_dir):
 
 def shipped_config_text():
     """Return the text of the shipped default configuration."""
-    return resources.files("tracker.shipped_config").joinpath(DEFAULT_CONFIG_NAME).read_text(encoding="utf-8")
+    return shipped_file("config", DEFAULT_CONFIG_NAME).read_text(encoding="utf-8")
 
 
 def load_config(path=None):

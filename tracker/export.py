@@ -1,10 +1,11 @@
 """Read a recording back: ``read_trajectory`` for controller code, and the CSV export.
 
->>> # a controller's view of a plan                                      # doctest: +SKIP
->>> import tracker
->>> trj = tracker.read_trajectory("pass.mcap")
->>> trj.time_ns.shape, trj.length_mm.shape        # ((N,), (N, 6)): leg 1 in column 0
->>> trj.length_mm[0]                              # the entry pose: pre-position here
+A controller's view of a plan (``tests/test_plan.py`` runs the same on a real recording)::
+
+    import tracker
+    trj = tracker.read_trajectory("pass.mcap")
+    trj.time_ns.shape, trj.length_mm.shape   # (N,), (N, 6): leg 1 in column 0
+    trj.length_mm[0]                         # the entry pose: pre-position here
 """
 
 from dataclasses import dataclass

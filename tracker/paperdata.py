@@ -6,11 +6,11 @@ orientation accuracy); ``paper_table2.csv`` -> the published minima of Table 2.
 
 import csv
 from dataclasses import dataclass
-from importlib import resources
 import io
 
 import numpy as np
 
+from . import shipped
 from .constants import PAPER_DIVERGENCE_RAD
 from .envelopes import ErrorBudget, orientation_accuracy_rad
 
@@ -19,7 +19,7 @@ _TO_SI = {"mrad": 1e-3, "mm": 1e-3, "cm": 1e-2, "m": 1.0, "rad": 1.0}
 
 def shipped_file(name):
     """Return a traversable for a file in the package's shipped data (``data/`` in the repo)."""
-    return resources.files("tracker.shipped_data").joinpath(name)
+    return shipped.shipped_file("data", name)
 
 
 def _rows(name):

@@ -42,10 +42,10 @@ def point_ahead_eq1_rad(v_perp_m_s):
     The paper writes the relative speed v_rel; only the component of the relative velocity
     perpendicular to the line of sight turns the beam (ERRATA 7), so this takes ``v_perp``: the
     inertial velocity of the satellite relative to the station, across the line of sight. The
-    ``2 arctan`` of eq. (1) differs from ``2 v / c`` by ~1e-13 rad here.
+    ``2 arctan`` of eq. (1) differs from ``2 v / c`` by ~1e-14 rad here.
 
     >>> round(float(point_ahead_eq1_rad(7.5e3)) * 1e6, 3)
-    50.034
+    50.035
     """
     return 2.0 * np.asarray(v_perp_m_s, dtype=float) / C_M_PER_S
 

@@ -158,7 +158,10 @@ def pointing_analysis(position_m, geometry, budget, domain, convention, actuator
     alpha, beta = domain.grid()
     a, b = alpha.ravel(), beta.ravel()
     alone, _ = worst_pointing_error_rad(position_m, a, b, convention, geometry, actuator_tolerance_m)
-    total, _ = worst_pointing_error_rad(position_m, a, b, convention, geometry, actuator_tolerance_m, budget)
+    # with the 14 geometry errors the zonotope temporaries are (N, 20, 20): work in blocks
+    total = np.concatenate([
+        worst_pointing_error_rad(position_m, a[k:k + 4096], b[k:k + 4096], convention, geometry,
+                                 actuator_tolerance_m, budget)[0] for k in range(0, len(a), 4096)])
     i, j = int(np.argmax(alone)), int(np.argmax(total))
     return PointingAnalysis(
         actuator_tolerance_m=actuator_tolerance_m,
