@@ -341,3 +341,23 @@ def test_default_output_in_the_current_folder_and_no_progress_bar_off_a_terminal
     assert code == 0 and (tmp_path / "pass.mcap").stat().st_size > 0
     assert err == ""
     assert "Entry pose (pre-position here)" in out and "Wrote pass.mcap" in out
+
+
+@pytest.mark.parametrize("now, rise, note", [
+    ("2026-12-13T12:00:00", "2026-12-14T01:39", None),  # fresh: the next pass from now
+    ("2026-12-19T12:00:00", "2026-12-19T23:27", None),
+    ("2026-12-21T12:00:00", "2026-12-14T01:39", "no trackable pass from now"),  # none left before 12-28
+    ("2031-06-01T00:00:00", "2026-12-14T01:39", "start: the epoch of CUBESAT-350"),  # long after: from the epoch
+])
+def test_the_defaults_work_on_any_date(tmp_path, capsys, monkeypatch, now, rise, note):
+    import tracker.cli
+
+    when = dt.datetime.fromisoformat(now).replace(tzinfo=dt.timezone.utc)
+    monkeypatch.setattr(tracker.cli, "_now", lambda: when)
+    code, out, _ = run(capsys, "plan", "--rate", "2", "--out", str(tmp_path / "p.mcap"), "--json")
+    doc = json.loads(out)
+    assert code == 0 and doc["pass"]["rise_utc"].startswith(rise)
+    if note:
+        assert any(w.startswith(note) for w in doc["warnings"])
+    else:
+        assert not any("epoch" in w for w in doc["warnings"])

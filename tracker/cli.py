@@ -193,7 +193,7 @@ def _parse_time(text, name):
     import datetime as dt
 
     if text == "now":
-        return dt.datetime.now(dt.timezone.utc)
+        return _now()
     try:
         value = dt.datetime.fromisoformat(text.replace("Z", "+00:00").replace("z", "+00:00"))
     except ValueError:
@@ -225,13 +225,20 @@ def _chosen(args, config, element_sets, every_if_unnamed=False):
     return [select(element_sets, wanted, element_sets[0].source)]
 
 
+def _now():
+    """The current time (one place, so that tests can move it)."""
+    import datetime as dt
+
+    return dt.datetime.now(dt.timezone.utc)
+
+
 def _start(args, config, element_set, notes):
     """The start time: --start, or now unless now is beyond the element set's validity (then its epoch)."""
     import datetime as dt
 
     if args.start != "auto":
         return _parse_time(args.start, "--start")
-    now = dt.datetime.now(dt.timezone.utc)
+    now = _now()
     if abs(element_set.age_days(now)) <= config.orbit.max_age_days:
         return now
     notes.append(f"start: the epoch of {element_set.name or element_set.catalog_number} "
@@ -337,17 +344,28 @@ def _find_pass(args, config, element_set, sat, station, orientation, ephemeris, 
         validity_end = element_set.epoch_utc + dt.timedelta(days=config.orbit.max_age_days)
         if args.allow_stale:
             validity_end = max(validity_end, start + dt.timedelta(days=config.orbit.max_age_days))
-        chosen = None
-        window_start = start
-        while window_start < validity_end and chosen is None:
-            window_end = min(window_start + dt.timedelta(days=1), validity_end)
-            check_coverage(orientation, window_start, window_end)
-            for candidate in find_passes(sat, element_set, station, orientation, ephemeris, window_start, window_end,
-                                         config.pointing, config.beta_max_rad):
-                if candidate.trackable and candidate.trackable_end_utc > start:
-                    chosen = candidate
-                    break
-            window_start = window_end
+
+        def first_trackable(begin):
+            window_start = begin
+            while window_start < validity_end:
+                window_end = min(window_start + dt.timedelta(days=1), validity_end)
+                check_coverage(orientation, window_start, window_end)
+                for candidate in find_passes(sat, element_set, station, orientation, ephemeris, window_start,
+                                             window_end, config.pointing, config.beta_max_rad):
+                    if candidate.trackable and candidate.trackable_end_utc > begin:
+                        return candidate
+                window_start = window_end
+            return None
+
+        chosen = first_trackable(start)
+        if chosen is None and args.start == "auto" and start != element_set.epoch_utc:
+            # the defaults must work on any date: with no pass left in the validity, plan from the epoch
+            notes.append(f"no trackable pass from now to the end of the element set's validity "
+                         f"({validity_end:%Y-%m-%dT%H:%M:%SZ}); planning from its epoch "
+                         f"{element_set.epoch_utc:%Y-%m-%dT%H:%M:%SZ} (give --start to choose)")
+            start = element_set.epoch_utc
+            warning = None
+            chosen = first_trackable(start)
         if chosen is None:
             raise PassError(f"no pass of {element_set.name or element_set.catalog_number} enters the workspace between "
                             f"{start:%Y-%m-%dT%H:%M:%SZ} and the end of the element set's validity "

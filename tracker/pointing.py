@@ -27,6 +27,8 @@ class Pointing:
     point_ahead_rad: np.ndarray  # eq. (1): 2 v_perp / c
     point_ahead_exact_rad: np.ndarray  # angle between transmit and receive directions (light time)
     point_ahead_direction_enu: np.ndarray  # (N, 3) unit: from the received toward the transmit direction
+    transmit_enu: np.ndarray  # (N, 3) unit, light time and aberration, no refraction
+    receive_enu: np.ndarray  # (N, 3) unit, light time and aberration, no refraction
     commanded_enu: np.ndarray  # (N, 3) unit boresight commanded (transmit or receive, maybe refracted)
     commanded_base: np.ndarray  # (N, 3) the same in the hexapod base frame
     alpha_rad: np.ndarray
@@ -94,6 +96,8 @@ def pointing(geometry, station, command="transmit", refraction=True, reference_a
         point_ahead_rad=point_ahead_eq1_rad(v_perp),
         point_ahead_exact_rad=angle_between_rad(geometry.transmit_enu, geometry.receive_enu),
         point_ahead_direction_enu=unit(geometry.transmit_enu - geometry.receive_enu),
+        transmit_enu=geometry.transmit_enu,
+        receive_enu=geometry.receive_enu,
         commanded_enu=commanded,
         commanded_base=base,
         alpha_rad=alpha,

@@ -33,6 +33,7 @@ from .atomic import atomic_path
 from .fastjson import Field, Layout
 from .functions import quaternion_from_matrix
 from .limits import LEG_FLAGS, POSE_FLAGS
+from .station import azimuth_elevation_deg
 from .orientation import direction_from_angles, quaternion_xyzw, rotation_matrix
 
 CONDITION_CAP = 1e12  # JSON has no Infinity: an exactly singular pose is written as this
@@ -107,6 +108,10 @@ GEOMETRY = Layout([
     Field("v_perp_km_s", decimals=7),
     Field("point_ahead_urad", decimals=4),
     Field("point_ahead_exact_urad", decimals=4),
+    Field("transmit_azimuth_deg", decimals=7),
+    Field("transmit_elevation_deg", decimals=7),
+    Field("receive_azimuth_deg", decimals=7),
+    Field("receive_elevation_deg", decimals=7),
     Field("sun_separation_deg", decimals=4),
     Field("sun_elevation_deg", decimals=4),
     Field("sunlit", "bool"),
@@ -123,6 +128,9 @@ GEOMETRY_DOC = {
     "range_km": "geometric range", "range_rate_km_s": "range rate",
     "v_perp_km_s": "inertial relative velocity across the line of sight",
     "point_ahead_urad": "eq. (1): 2 v_perp / c", "point_ahead_exact_urad": "transmit vs receive direction, light time",
+    "transmit_azimuth_deg": "where to send: the satellite when the light arrives (light time, aberration)",
+    "transmit_elevation_deg": "", "receive_azimuth_deg": "where the satellite is seen (light time, aberration)",
+    "receive_elevation_deg": "",
     "sun_separation_deg": "commanded boresight to Sun", "sunlit": "satellite in sunlight",
     "tracked": "inside the commanded (trackable) window",
 }
@@ -139,7 +147,7 @@ def layout_schema(title, layout, docs):
         properties[f.name] = dict({"type": "array", "items": item, "minItems": f.size, "maxItems": f.size}
                                   if f.size else item)
     for name, text in docs.items():
-        if name in properties:
+        if name in properties and text:
             properties[name]["description"] = text
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title, "type": "object",
             "properties": properties, "required": list(properties), "additionalProperties": False}
@@ -224,8 +232,13 @@ def _channels(plan, config, station):
 
     angles = Layout(ANGLES.fields, {"convention": plan.convention.value})
 
+    transmit_az, transmit_el = azimuth_elevation_deg(p.transmit_enu)
+    receive_az, receive_el = azimuth_elevation_deg(p.receive_enu)
+
     def geometry_columns(lo, hi):
         return {
+            "transmit_azimuth_deg": transmit_az[lo:hi], "transmit_elevation_deg": transmit_el[lo:hi],
+            "receive_azimuth_deg": receive_az[lo:hi], "receive_elevation_deg": receive_el[lo:hi],
             "t_s": (track.time_ns[lo:hi] - t0) / 1e9, "azimuth_deg": p.azimuth_deg[lo:hi],
             "elevation_deg": p.elevation_deg[lo:hi], "elevation_refracted_deg": p.elevation_refracted_deg[lo:hi],
             "range_km": p.range_m[lo:hi] / 1e3, "range_rate_km_s": p.range_rate_m_s[lo:hi] / 1e3,
