@@ -174,6 +174,23 @@ def test_velocities_are_the_derivatives_of_the_lengths(decoded):
     assert np.max(np.abs(integrated_v - v)) < 0.05  # mm/s
 
 
+def test_geometry_channel_keeps_transmit_and_receive_directions(decoded):
+    _, by_topic, _, _ = decoded
+
+    def unit(az, el):
+        az, el = np.radians(az), np.radians(el)
+        return np.array([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])
+
+    tracked = [m for _, _, m, _ in by_topic["/pass/geometry"] if m["tracked"]]
+    assert tracked and not all(m["tracked"] for _, _, m, _ in by_topic["/pass/geometry"])
+    for m in tracked[::20]:
+        tx = unit(m["transmit_azimuth_deg"], m["transmit_elevation_deg"])
+        rx = unit(m["receive_azimuth_deg"], m["receive_elevation_deg"])
+        angle = math.atan2(np.linalg.norm(np.cross(tx, rx)), tx @ rx) * 1e6
+        assert angle == pytest.approx(m["point_ahead_exact_urad"], abs=0.2)
+        assert m["point_ahead_urad"] == pytest.approx(m["point_ahead_exact_urad"], rel=0.01)
+
+
 def test_singular_poses_of_the_paper_geometry_are_reported(decoded):
     _, by_topic, metadata, _ = decoded
     summary = json.loads(metadata["pass"]["summary"])
