@@ -2,6 +2,8 @@
 
 import datetime as dt
 
+import pytest
+
 from tracker.elements import parse_tle, synthesize_tle
 
 UTC = dt.timezone.utc
@@ -19,3 +21,13 @@ def element_set(altitude_km=350.0, inclination_deg=51.6, epoch=SAMPLE_EPOCH, raa
 def tle_text(**kwargs):
     e = element_set(**kwargs)
     return f"{e.name}\n{e.tle[0]}\n{e.tle[1]}\n"
+
+
+def run(capsys, *args):
+    """Run the command line in-process; return (exit status, stdout, stderr)."""
+    from tracker.cli import main
+
+    with pytest.raises(SystemExit) as info:
+        main(list(args))
+    out, err = capsys.readouterr()
+    return info.value.code, out, err

@@ -4,14 +4,9 @@ import sys
 
 import pytest
 
-from tracker.cli import main
+from helpers import run
 
 
-def run(capsys, *args):
-    with pytest.raises(SystemExit) as info:
-        main(list(args))
-    out, err = capsys.readouterr()
-    return info.value.code, out, err
 
 
 @pytest.fixture(scope="module")

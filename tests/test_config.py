@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from tracker.config import load_config, parse_config
+from tracker.config import load_config
 from tracker.errors import ConfigError
 from tracker.orientation import Orientation
 

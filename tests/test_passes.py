@@ -6,8 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from helpers import SAMPLE_EPOCH, tle_text
-from tracker.cli import main
+from helpers import SAMPLE_EPOCH, run, tle_text
 from tracker.config import load_config
 from tracker.elements import parse_elements
 from tracker.orbit import builtin_earth_orientation, load_ephemeris, sample_geometry, satellite
@@ -83,11 +82,6 @@ def test_first_sample_pass_is_the_documented_one(day_of_passes):
     assert abs(first.tle_age_days) < 0.1
 
 
-def run(capsys, *args):
-    with pytest.raises(SystemExit) as info:
-        main(list(args))
-    out, err = capsys.readouterr()
-    return info.value.code, out, err
 
 
 def test_passes_json_contract(capsys):

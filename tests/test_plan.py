@@ -3,15 +3,13 @@
 import datetime as dt
 import json
 import math
-import os
-from pathlib import Path
 
 import jsonschema
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from helpers import tle_text
+from helpers import run, tle_text
 from tracker.cli import main
 import tracker
 
@@ -24,11 +22,6 @@ TOPICS = {
 }
 
 
-def run(capsys, *args):
-    with pytest.raises(SystemExit) as info:
-        main(list(args))
-    out, err = capsys.readouterr()
-    return info.value.code, out, err
 
 
 def _no_constants(name):
@@ -91,7 +84,7 @@ def test_every_message_validates_against_its_schema(decoded):
 
 
 def test_foxglove_schemas_are_the_published_ones(decoded):
-    from tracker.recording import foxglove_schema
+    from tracker.foxglove import foxglove_schema
 
     summary, _, _, _ = decoded
     for schema in summary.schemas.values():

@@ -234,8 +234,6 @@ def _now():
 
 def _start(args, config, element_set, notes):
     """The start time: --start, or now unless now is beyond the element set's validity (then its epoch)."""
-    import datetime as dt
-
     if args.start != "auto":
         return _parse_time(args.start, "--start")
     now = _now()
@@ -384,7 +382,8 @@ def run_plan(args, out):
     import os
 
     from .orbit import earth_orientation, load_ephemeris, satellite
-    from .plan import plan_pass, summarize
+    from .plan import plan_pass
+    from .summary import summarize
     from .recording import write_plan
     from .render import dumps, plan_text
 

@@ -16,7 +16,7 @@ import re
 from typing import Optional
 
 from .envelopes import ErrorBudget, orientation_accuracy_rad
-from .errors import ConfigError
+from .errors import ConfigError, read_text
 from .kinematics import PlatformGeometry
 from .limits import Limits
 from .orientation import Orientation
@@ -212,13 +212,7 @@ def load_config(path=None):
     if path is None:
         return parse_config(shipped_config_text(), "default.toml (shipped)", Path.cwd())
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not a UTF-8 text file") from None
-    return parse_config(text, str(path), path.resolve().parent)
+    return parse_config(read_text(path, ConfigError, "config"), str(path), path.resolve().parent)
 
 
 def parse_config(text, source, base_dir):

@@ -12,11 +12,10 @@ import datetime as dt
 import io
 import json
 import math
-from pathlib import Path
 import re
 from typing import Optional
 
-from .errors import ElementsError
+from .errors import ElementsError, read_text
 
 UTC = dt.timezone.utc
 
@@ -249,14 +248,7 @@ def parse_omm_csv(text, source):
 
 def read_elements(path):
     """Return the element sets in a file: TLE, or OMM as JSON (``[``/``{``) or CSV (``OBJECT_NAME`` header)."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ElementsError(f"{path}: cannot read elements: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ElementsError(f"{path}: not a UTF-8 text file") from None
-    return parse_elements(text, str(path))
+    return parse_elements(read_text(path, ElementsError, "elements"), str(path))
 
 
 def parse_elements(text, source):

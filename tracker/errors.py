@@ -28,3 +28,14 @@ class KinematicsError(TrackerError):
 
 class RecordingError(TrackerError):
     """A recording cannot be read back (not an MCAP written by tracker, or damaged)."""
+
+
+def read_text(path, error, what):
+    """Return the UTF-8 text of ``path``; an unreadable file raises ``error("PATH: cannot read WHAT: ...")``."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read()
+    except OSError as exc:
+        raise error(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a UTF-8 text file") from None

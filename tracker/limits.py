@@ -89,3 +89,81 @@ def windows(mask):
     m = np.concatenate([[False], np.asarray(mask, dtype=bool), [False]])
     edges = np.flatnonzero(np.diff(m.astype(np.int8)))
     return list(zip(edges[0::2], edges[1::2]))
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """A stretch of consecutive samples violating one limit (one leg, or the pose)."""
+
+    kind: str
+    leg: int  # 1..6, or 0 for the pose
+    start_ns: int
+    end_ns: int
+    samples: int
+    worst: float  # the worst value in the stretch, in the unit of ``unit``
+    unit: str
+
+
+# kind -> (flag, checked per leg, unit of the reported worst value)
+_LIMITS = {
+    "STROKE": (Violation.STROKE, True, "mm"),
+    "SPEED": (Violation.SPEED, True, "mm/s"),
+    "ACCELERATION": (Violation.ACCELERATION, True, "mm/s^2"),
+    "TILT": (Violation.TILT, False, "deg"),
+    "SINGULAR": (Violation.SINGULAR, False, ""),
+    "POINTING": (Violation.POINTING, False, "mrad"),
+    "SUN": (Violation.SUN, False, "deg"),
+}
+
+
+def _worst(kind, trajectory, leg, part, limits):
+    """The worst value of a limit over the samples ``part`` (display units)."""
+    t = trajectory
+    if kind == "STROKE":
+        c = t.length_m[part, leg]
+        return (c.min() if c.min() < limits.stroke_min_m else c.max()) * 1e3
+    if kind == "SPEED":
+        return np.abs(t.velocity_m_s[part, leg]).max() * 1e3
+    if kind == "ACCELERATION":
+        return np.abs(t.acceleration_m_s2[part, leg]).max() * 1e3
+    if kind == "TILT":
+        return np.degrees(np.abs(t.beta_rad[part]).max())
+    if kind == "SINGULAR":
+        return t.condition[part].max()
+    if kind == "POINTING":
+        return t.pointing_error_rad[part].max() * 1e3
+    return np.degrees(t.sun_separation_rad[part].min())  # SUN: the smallest separation
+
+
+def find_violations(trajectory, config, station):
+    """Return the :class:`LimitViolation` stretches of the trajectory, in time order."""
+    out = []
+    for kind, (flag, per_leg, unit) in _LIMITS.items():
+        for leg in range(6) if per_leg else [None]:
+            bits = trajectory.leg_flags[:, leg] if per_leg else trajectory.pose_flags
+            for a, b in windows((bits & int(flag)) != 0):
+                worst = _worst(kind, trajectory, leg, slice(a, b), config.limits)
+                out.append(LimitViolation(kind, 0 if leg is None else leg + 1, int(trajectory.time_ns[a]),
+                                          int(trajectory.time_ns[b - 1]), int(b - a), float(worst), unit))
+    out.sort(key=lambda v: (v.start_ns, v.leg, v.kind))
+    return out
+
+
+def describe_violation(v, config, station):
+    """Return one line saying what a :class:`LimitViolation` is."""
+    where = f"leg {v.leg}" if v.leg else "pose"
+    seconds = (v.end_ns - v.start_ns) / 1e9
+    lim = config.limits
+    text = {
+        "STROKE": f"length {v.worst:.2f} mm outside the stroke [{lim.stroke_min_m * 1e3:g}, {lim.stroke_max_m * 1e3:g}] mm",
+        "SPEED": f"speed {v.worst:.2f} mm/s above {lim.speed_max_m_s * 1e3:g} mm/s",
+        "ACCELERATION": f"acceleration {v.worst:.1f} mm/s^2 above {lim.acceleration_max_m_s2 * 1e3:g} mm/s^2",
+        "TILT": f"tilt {v.worst:.3f} deg above beta_max {math.degrees(lim.beta_max_rad):g} deg",
+        "SINGULAR": f"near-singular pose: Jacobian condition {v.worst:.4g} above {lim.condition_max:g}",
+        "POINTING": f"boresight error {v.worst:.3f} mrad over the eq. (23) budget "
+                    f"{config.budget.orientation_rad * 1e3:.4f} mrad (actuators +-{config.actuator_tolerance_m * 1e3:g} mm)",
+        "SUN": f"boresight {v.worst:.1f} deg from the Sun, inside the {station.sun_exclusion_deg:g} deg exclusion",
+    }[v.kind]
+    return f"{v.kind} {where}: {text}, for {seconds:.3f} s ({v.samples} samples)"
+
+

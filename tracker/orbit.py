@@ -159,8 +159,6 @@ def _mxv(matrix, vectors):
 
 def _teme_km(sat, t, shift_s):
     """Return raw SGP4 TEME position and velocity ``(N, 3)`` (km, km/s) at ``t + shift_s``; raise on failure."""
-    from skyfield.api import Time  # noqa: F401  (documentation: t is a skyfield Time)
-
     jd = np.atleast_1d(t.whole)
     fraction = np.atleast_1d(t.tai_fraction - t._leap_seconds() / 86400.0) + np.asarray(shift_s) / 86400.0
     errors, r, v = sat.model.sgp4_array(np.broadcast_to(jd, fraction.shape).copy(), fraction)

@@ -19,13 +19,12 @@ import numpy as np
 
 from .envelopes import envelope_rss_m, envelope_worst_m, sensitivities
 from .errors import PassError
-from .kinematics import jacobian_from_legs
-from .limits import LEG_FLAGS, POSE_FLAGS, Violation, leg_flags, pose_flags, windows
+from .kinematics import condition_number, jacobian_from_legs
+from .limits import LEG_FLAGS, POSE_FLAGS, find_violations, leg_flags, pose_flags
 from .orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_geometry, sample_geometry
 from .orientation import Orientation, rotation_matrix, yaw_rad
 from .pointing import pointing
-from .pointing_error import max_norm_over_box
-from .functions import perpendicular_basis
+from .pointing_error import actuator_pointing_error_rad
 
 UNIX_EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
 CHUNK_SAMPLES = 20_000  # bounds the (N, 6, 9) and (N, 6, 6) temporaries: ~40 MB per chunk
@@ -105,19 +104,6 @@ class Event:
 
 
 @dataclass(frozen=True)
-class LimitViolation:
-    """A stretch of consecutive samples violating one limit (one leg, or the pose)."""
-
-    kind: str
-    leg: int  # 1..6, or 0 for the pose
-    start_ns: int
-    end_ns: int
-    samples: int
-    worst: float  # the worst value in the stretch, in the unit of ``unit``
-    unit: str
-
-
-@dataclass(frozen=True)
 class Plan:
     """Everything a pass plan produced."""
 
@@ -158,17 +144,8 @@ def _pose_chunk(alpha, beta, position, convention, geometry, budget, actuator_to
     sens, length = sensitivities(position, alpha, beta, convention, geometry)
     q = rotation_matrix(alpha, beta, convention)
     jac = jacobian_from_legs(sens[..., 0:3], np.swapaxes(q @ geometry.platform_joints_m().T, 1, 2))  # dc/dr = u
-    # condition from the eigenvalues of J^T J (6x6 symmetric): as accurate as the SVD here, faster
-    eig = np.linalg.eigvalsh(np.swapaxes(jac, 1, 2) @ jac)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        condition = np.sqrt(eig[:, -1] / eig[:, 0])
-    condition = np.where(np.isfinite(condition) & (eig[:, 0] > 0), condition, np.inf)
-    e1, e2 = perpendicular_basis(q[:, :, 2])
-    with np.errstate(all="ignore"):
-        inverse = np.linalg.inv(jac)
-    across = np.einsum("nak,nkl->nal", np.stack([e1, e2], axis=1), inverse[:, 3:6, :]) * actuator_tolerance_m
-    error = max_norm_over_box(across)
-    error = np.where(np.isfinite(error), error, np.inf)
+    condition = condition_number(jac)
+    error = actuator_pointing_error_rad(jac, q[:, :, 2], actuator_tolerance_m)
     return length, envelope_worst_m(sens, budget), envelope_rss_m(sens, budget), condition, error
 
 
@@ -257,69 +234,6 @@ def _pass_track(context, coarse, pass_, origin, station, config, rate_hz, interp
                      satellite_longitude_deg=lon, satellite_height_m=height)
 
 
-# kind -> (flag, checked per leg, unit of the reported worst value)
-_LIMITS = {
-    "STROKE": (Violation.STROKE, True, "mm"),
-    "SPEED": (Violation.SPEED, True, "mm/s"),
-    "ACCELERATION": (Violation.ACCELERATION, True, "mm/s^2"),
-    "TILT": (Violation.TILT, False, "deg"),
-    "SINGULAR": (Violation.SINGULAR, False, ""),
-    "POINTING": (Violation.POINTING, False, "mrad"),
-    "SUN": (Violation.SUN, False, "deg"),
-}
-
-
-def _worst(kind, trajectory, leg, part, limits):
-    """The worst value of a limit over the samples ``part`` (display units)."""
-    t = trajectory
-    if kind == "STROKE":
-        c = t.length_m[part, leg]
-        return (c.min() if c.min() < limits.stroke_min_m else c.max()) * 1e3
-    if kind == "SPEED":
-        return np.abs(t.velocity_m_s[part, leg]).max() * 1e3
-    if kind == "ACCELERATION":
-        return np.abs(t.acceleration_m_s2[part, leg]).max() * 1e3
-    if kind == "TILT":
-        return np.degrees(np.abs(t.beta_rad[part]).max())
-    if kind == "SINGULAR":
-        return t.condition[part].max()
-    if kind == "POINTING":
-        return t.pointing_error_rad[part].max() * 1e3
-    return np.degrees(t.sun_separation_rad[part].min())  # SUN: the smallest separation
-
-
-def find_violations(trajectory, config, station):
-    """Return the :class:`LimitViolation` stretches of the trajectory, in time order."""
-    out = []
-    for kind, (flag, per_leg, unit) in _LIMITS.items():
-        for leg in range(6) if per_leg else [None]:
-            bits = trajectory.leg_flags[:, leg] if per_leg else trajectory.pose_flags
-            for a, b in windows((bits & int(flag)) != 0):
-                worst = _worst(kind, trajectory, leg, slice(a, b), config.limits)
-                out.append(LimitViolation(kind, 0 if leg is None else leg + 1, int(trajectory.time_ns[a]),
-                                          int(trajectory.time_ns[b - 1]), int(b - a), float(worst), unit))
-    out.sort(key=lambda v: (v.start_ns, v.leg, v.kind))
-    return out
-
-
-def describe_violation(v, config, station):
-    """Return one line saying what a :class:`LimitViolation` is."""
-    where = f"leg {v.leg}" if v.leg else "pose"
-    seconds = (v.end_ns - v.start_ns) / 1e9
-    lim = config.limits
-    text = {
-        "STROKE": f"length {v.worst:.2f} mm outside the stroke [{lim.stroke_min_m * 1e3:g}, {lim.stroke_max_m * 1e3:g}] mm",
-        "SPEED": f"speed {v.worst:.2f} mm/s above {lim.speed_max_m_s * 1e3:g} mm/s",
-        "ACCELERATION": f"acceleration {v.worst:.1f} mm/s^2 above {lim.acceleration_max_m_s2 * 1e3:g} mm/s^2",
-        "TILT": f"tilt {v.worst:.3f} deg above beta_max {math.degrees(lim.beta_max_rad):g} deg",
-        "SINGULAR": f"near-singular pose: Jacobian condition {v.worst:.4g} above {lim.condition_max:g}",
-        "POINTING": f"boresight error {v.worst:.3f} mrad over the eq. (23) budget "
-                    f"{config.budget.orientation_rad * 1e3:.4f} mrad (actuators +-{config.actuator_tolerance_m * 1e3:g} mm)",
-        "SUN": f"boresight {v.worst:.1f} deg from the Sun, inside the {station.sun_exclusion_deg:g} deg exclusion",
-    }[v.kind]
-    return f"{v.kind} {where}: {text}, for {seconds:.3f} s ({v.samples} samples)"
-
-
 def _events(pass_, trajectory, violations, station):
     events = [
         Event(utc_ns(pass_.rise_utc), "INFO", f"rise above {station.elevation_mask_deg:g} deg"),
@@ -335,85 +249,3 @@ def _events(pass_, trajectory, violations, station):
         events.append(Event(v.end_ns, level, f"{v.kind} {'leg ' + str(v.leg) if v.leg else 'pose'} ends"))
     events.sort(key=lambda e: e.time_ns)
     return events
-
-
-def _iso(ns):
-    seconds, nanos = divmod(int(ns), 1_000_000_000)
-    when = UNIX_EPOCH + dt.timedelta(seconds=seconds)
-    return when.strftime("%Y-%m-%dT%H:%M:%S.") + f"{nanos // 1_000_000:03d}Z"
-
-
-def _extreme(values, time_ns, unit_scale=1.0, smallest=False):
-    """``{"value", "leg", "time_utc"}`` of the largest (or smallest) element of ``values`` (N,) or (N, 6)."""
-    v = np.asarray(values, dtype=float)
-    flat = int(np.argmin(v) if smallest else np.argmax(v))
-    row, leg = (divmod(flat, v.shape[1]) if v.ndim == 2 else (flat, None))
-    out = {"value": float(v.reshape(-1)[flat] * unit_scale), "time_utc": _iso(time_ns[row])}
-    if leg is not None:
-        out["leg"] = int(leg) + 1
-    if not math.isfinite(out["value"]):
-        out["value"] = None
-    return out
-
-
-def summarize(plan, config, station, element_set):
-    """Return the pass summary: what the operator reads before the night, as one JSON-able dict."""
-    from .render import pass_record
-
-    t, p = plan.trajectory, plan.pass_
-    limits = config.limits
-    stroke_margin = np.minimum(t.length_m - limits.stroke_min_m, limits.stroke_max_m - t.length_m)
-    q = rotation_matrix(t.alpha_rad[:1], t.beta_rad[:1], plan.convention)
-    counts = {}
-    for v in plan.violations:
-        counts[v.kind] = counts.get(v.kind, 0) + 1
-    warnings = list(plan.warnings)
-    singular = [v for v in plan.violations if v.kind == "SINGULAR"]
-    if singular:
-        worst = max(v.worst for v in singular)
-        warnings.append(
-            f"the trajectory passes near singular poses of this hexapod ({len(singular)} stretch(es), Jacobian "
-            f"condition up to {worst:.3g} > {limits.condition_max:g}): legs cannot hold the platform's attitude "
-            "there; consider the other orientation convention, another home position, or a mount yaw")
-    if any(v.kind == "POINTING" for v in plan.violations):
-        warnings.append(f"the actuator tolerance of +-{config.actuator_tolerance_m * 1e3:g} mm gives a boresight error "
-                        f"over the eq. (23) budget of {plan.orientation_budget_rad * 1e3:.4f} mrad in places")
-    for kind in ("STROKE", "SPEED", "ACCELERATION", "TILT"):
-        if counts.get(kind):
-            warnings.append(f"{kind.lower()} limit violated ({counts[kind]} stretch(es))")
-    if any(v.kind == "SUN" for v in plan.violations):
-        warnings.append(f"the boresight comes within the {station.sun_exclusion_deg:g} deg Sun exclusion")
-    sun_min = float(np.degrees(t.sun_separation_rad.min()))
-    return {
-        "satellite": p.satellite,
-        "catalog_number": p.catalog_number,
-        "element_set_epoch_utc": element_set.epoch_utc.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z",
-        "station": station.name,
-        "pass": pass_record(None, p),
-        "orientation": plan.convention.value,
-        "tracked": {"start_utc": _iso(t.time_ns[0]), "end_utc": _iso(t.time_ns[-1]),
-                    "duration_s": (int(t.time_ns[-1]) - int(t.time_ns[0])) / 1e9, "samples": len(t),
-                    "rate_hz": plan.rate_hz},
-        "entry_pose": {"time_utc": _iso(t.time_ns[0]), "alpha_rad": float(t.alpha_rad[0]),
-                       "beta_rad": float(t.beta_rad[0]), "yaw_rad": float(t.yaw_rad[0]),
-                       "position_m": [float(v) for v in t.position_m],
-                       "boresight_base": [float(v) for v in q[0, :, 2]],
-                       "length_mm": [float(v) for v in t.length_m[0] * 1e3]},
-        "max_leg_speed_mm_s": _extreme(np.abs(t.velocity_m_s), t.time_ns, 1e3),
-        "max_leg_acceleration_mm_s2": _extreme(np.abs(t.acceleration_m_s2), t.time_ns, 1e3),
-        "max_envelope_worst_mm": _extreme(t.worst_m, t.time_ns, 1e3),
-        "max_envelope_rss_mm": _extreme(t.rss_m, t.time_ns, 1e3),
-        "min_stroke_margin_mm": _extreme(stroke_margin, t.time_ns, 1e3, smallest=True),
-        "min_sun_separation_deg": sun_min,
-        "sun_margin_deg": sun_min - station.sun_exclusion_deg,
-        "max_jacobian_condition": _extreme(t.condition, t.time_ns),
-        "max_pointing_error_mrad": _extreme(t.pointing_error_rad, t.time_ns, 1e3),
-        "orientation_budget_mrad": plan.orientation_budget_rad * 1e3,
-        "actuator_tolerance_mm": config.actuator_tolerance_m * 1e3,
-        "violations": [{"kind": v.kind, "leg": v.leg or None, "start_utc": _iso(v.start_ns), "end_utc": _iso(v.end_ns),
-                        "samples": v.samples, "worst": v.worst, "unit": v.unit,
-                        "description": describe_violation(v, config, station)} for v in plan.violations],
-        "violation_count": sum(1 for v in plan.violations if v.kind != "SUN"),
-        "warnings": warnings,
-        "interpolation": plan.interpolation,
-    }

@@ -50,6 +50,27 @@ def max_norm_over_box(generators):
     return best
 
 
+def boresight_rows(jac, boresight):
+    """Return ``(N, 2, 6)``: how leg-length errors turn the boresight, in the plane across it.
+
+    The rows of ``J^-1`` that give ``domega``, projected on two unit vectors normal to the boresight
+    (``|domega x n|`` is the length of that projection). Infinite at a singular pose.
+    """
+    e1, e2 = perpendicular_basis(boresight)
+    with np.errstate(all="ignore"):
+        inverse = np.linalg.inv(jac)
+    return np.stack([e1, e2], axis=1) @ inverse[:, 3:6, :]
+
+
+def actuator_pointing_error_rad(jac, boresight, actuator_tolerance_m):
+    """Return the worst boresight error ``(N,)`` when each leg is anywhere within +-the tolerance.
+
+    Infinite (not NaN) where the pose is singular.
+    """
+    error = max_norm_over_box(boresight_rows(jac, boresight) * actuator_tolerance_m)
+    return np.where(np.isfinite(error), error, np.inf)
+
+
 def pointing_generators(position_m, alpha_rad, beta_rad, convention, geometry, actuator_tolerance_m,
                         budget=None):
     """Return the planar generators ``(N, 2, k)`` of the boresight error, radians.
@@ -63,10 +84,7 @@ def pointing_generators(position_m, alpha_rad, beta_rad, convention, geometry, a
     position = np.broadcast_to(np.asarray(position_m, dtype=float), alpha.shape + (3,))
     q = rotation_matrix(alpha, beta, convention)
     jac = jacobian(position, q, geometry)
-    e1, e2 = perpendicular_basis(q[..., :, 2])
-    # rows of J^-1 that give omega, projected on the plane across the boresight: (N, 2, 6)
-    inverse = np.linalg.inv(jac)
-    across = np.einsum("nak,nkl->nal", np.stack([e1, e2], axis=1), inverse[:, 3:6, :])
+    across = boresight_rows(jac, q[..., :, 2])
     generators = across * actuator_tolerance_m
     if budget is not None:
         sens, _ = sensitivities(position, alpha, beta, convention, geometry)

@@ -22,13 +22,11 @@ which the tests and the benchmark use as the reference.
 """
 
 from dataclasses import dataclass
-from importlib import resources
 import json
-import math
 
 import numpy as np
 
-from . import __version__
+from . import __version__, foxglove
 from .atomic import atomic_path
 from .fastjson import Field, Layout
 from .functions import quaternion_from_matrix
@@ -39,11 +37,6 @@ from .orientation import direction_from_angles, quaternion_xyzw, rotation_matrix
 CONDITION_CAP = 1e12  # JSON has no Infinity: an exactly singular pose is written as this
 POINTING_CAP_MRAD = 1e9
 BLOCK_SAMPLES = 3000  # trajectory samples per block (one chunk each, ~3.5 MB before compression)
-
-
-def foxglove_schema(name):
-    """Return the vendored Foxglove JSON Schema ``name`` (e.g. ``"foxglove.Log"``) as bytes."""
-    return resources.files("tracker").joinpath("schemas", f"{name}.json").read_bytes()
 
 
 LEGS = Layout([
@@ -153,14 +146,6 @@ def layout_schema(title, layout, docs):
             "properties": properties, "required": list(properties), "additionalProperties": False}
 
 
-def _stamp(ns):
-    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
-
-
-def _quaternion_dict(q):
-    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
-
-
 @dataclass
 class _Channel:
     topic: str
@@ -254,109 +239,35 @@ def _channels(plan, config, station):
     step = max(1, int(round(plan.rate_hz / config.plan.scene_rate_hz)))
     scene_index = np.arange(0, len(t), step)
     geometry_cfg = config.geometry
-    base = geometry_cfg.base_joints_m()
-    platform = geometry_cfg.platform_joints_m()
     base_q = quaternion_from_matrix(station.base_from_enu().T)
     scene_q = quaternion_xyzw(t.alpha_rad[scene_index], t.beta_rad[scene_index], plan.convention)
     scene_rotation = rotation_matrix(t.alpha_rad[scene_index], t.beta_rad[scene_index], plan.convention)
-    limits = config.limits
-    half_stroke = (limits.stroke_max_m - limits.stroke_min_m) / 2.0
+    hexapod = foxglove.HexapodScene(geometry_cfg.base_joints_m(), geometry_cfg.platform_joints_m(),
+                                    config.limits.stroke_min_m, config.limits.stroke_max_m)
 
     def tf(lo, hi, plain):
-        out = []
-        for i in scene_index[lo:hi]:
-            ns = int(t.time_ns[i])
-            out.append(json.dumps({"transforms": [
-                {"timestamp": _stamp(ns), "parent_frame_id": "station_enu", "child_frame_id": "hexapod_base",
-                 "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _quaternion_dict(base_q)},
-                {"timestamp": _stamp(ns), "parent_frame_id": "hexapod_base", "child_frame_id": "platform",
-                 "translation": dict(zip("xyz", map(float, t.position_m))),
-                 "rotation": _quaternion_dict(scene_q[i // step])},
-            ]}, allow_nan=False).encode())
-        return out
-
-    def color(r, g, b, a=1.0):
-        return {"r": r, "g": g, "b": b, "a": a}
-
-    def entity(ns, frame, name, lines=(), arrows=()):
-        return {"timestamp": _stamp(ns), "frame_id": frame, "id": name, "lifetime": {"sec": 0, "nsec": 0},
-                "frame_locked": True, "metadata": [], "arrows": list(arrows), "cubes": [], "spheres": [],
-                "cylinders": [], "lines": list(lines), "triangles": [], "texts": [], "models": []}
-
-    identity = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
-
-    def loop(points, rgba):
-        return {"type": 1, "pose": identity, "thickness": 0.02, "scale_invariant": False,
-                "points": [dict(zip("xyz", map(float, pt))) for pt in points], "color": rgba, "colors": [],
-                "indices": []}
-
-    base_outline = loop(base, color(0.6, 0.6, 0.6))
-    platform_outline = loop(platform, color(0.2, 0.5, 1.0))
-    # the beam along the platform's +z: an arrow points along its pose's +x, turned by -90 deg about y
-    beam_pose = {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
-                 "orientation": {"x": 0.0, "y": -math.sqrt(0.5), "z": 0.0, "w": math.sqrt(0.5)}}
-    beam = {"pose": beam_pose, "shaft_length": 2.0, "shaft_diameter": 0.02, "head_length": 0.15, "head_diameter": 0.06,
-            "color": color(1.0, 0.1, 0.1, 0.9)}
-
-    # The constant entities are serialised once, with a placeholder for their timestamp.
-    stamp_mark = {"sec": -1, "nsec": -1}
-    stamp_text = json.dumps(stamp_mark)
-    constant_entities = ",".join(json.dumps(e, allow_nan=False) for e in (
-        entity(0, "hexapod_base", "base", [base_outline]),
-        entity(0, "platform", "platform", [platform_outline]),
-        entity(0, "platform", "beam", arrows=[beam]),
-    )).replace(json.dumps(_stamp(0)), stamp_text)
-
-    # The legs entity is a template: its 12 points and 12 colours are formatted into it (json.dumps of
-    # the nested dictionaries cost ~100 us a message).
-    point = '{"x": %r, "y": %r, "z": %r}'
-    rgba = '{"r": %r, "g": %r, "b": 0.1, "a": 1.0}'
-    legs_template = json.dumps(entity(0, "hexapod_base", "legs", [{
-        "type": 2, "pose": identity, "thickness": 0.03, "scale_invariant": False, "points": ["@P"],
-        "color": color(1.0, 1.0, 1.0), "colors": ["@C"], "indices": []}])).replace(json.dumps(_stamp(0)), stamp_text)
-    legs_template = legs_template.replace('"@P"', ", ".join([point] * 12)).replace('"@C"', ", ".join([rgba] * 12))
-    base_points = [tuple(map(float, b)) for b in base]
+        return [foxglove.frame_transforms(int(t.time_ns[i]), base_q, t.position_m, scene_q[k])
+                for k, i in zip(range(lo, hi), scene_index[lo:hi])]
 
     def scene(lo, hi, plain):
-        out = []
-        for i in scene_index[lo:hi]:
-            ns = int(t.time_ns[i])
-            top = (t.position_m + platform @ scene_rotation[i // step].T).tolist()
-            margin = np.clip(np.minimum(t.length_m[i] - limits.stroke_min_m, limits.stroke_max_m - t.length_m[i])
-                             / half_stroke, 0.0, 1.0).tolist()
-            points, colours = [], []
-            for leg in range(6):
-                points += [*base_points[leg], *top[leg]]
-                colours += [1.0 - margin[leg], margin[leg]] * 2
-            now = json.dumps(_stamp(ns))
-            legs_entity = (legs_template % (*points, *colours)).replace(stamp_text, now)
-            out.append(('{"deletions": [], "entities": [' + constant_entities.replace(stamp_text, now) + ", "
-                        + legs_entity + "]}").encode())
-        return out
-
-    def fix(ns, frame, lat, lon, alt):
-        return json.dumps({"timestamp": _stamp(ns), "frame_id": frame, "latitude": float(lat), "longitude": float(lon),
-                           "altitude": float(alt), "position_covariance": [0.0] * 9, "position_covariance_type": 0},
-                          allow_nan=False).encode()
+        return [hexapod.message(int(t.time_ns[i]), t.position_m, scene_rotation[k], t.length_m[i])
+                for k, i in zip(range(lo, hi), scene_index[lo:hi])]
 
     def satellite_location(lo, hi, plain):
-        return [fix(int(track.time_ns[i]), "satellite", track.satellite_latitude_deg[i],
-                    (track.satellite_longitude_deg[i] + 180.0) % 360.0 - 180.0, track.satellite_height_m[i])
+        return [foxglove.location_fix(int(track.time_ns[i]), "satellite", track.satellite_latitude_deg[i],
+                                      track.satellite_longitude_deg[i], track.satellite_height_m[i])
                 for i in range(lo, hi)]
 
-    station_times = np.array([int(track.time_ns[0])], dtype=np.int64)
+    station_times = track.time_ns[:1]
 
     def station_location(lo, hi, plain):
-        return [fix(int(station_times[0]), "station", station.latitude_deg, station.longitude_deg, station.height_m)
-                for _ in range(lo, hi)]
+        return [foxglove.location_fix(int(station_times[0]), "station", station.latitude_deg, station.longitude_deg,
+                                      station.height_m) for _ in range(lo, hi)]
 
-    levels = {"INFO": 2, "WARNING": 3, "ERROR": 4}
     event_times = np.array([e.time_ns for e in plan.events], dtype=np.int64)
 
     def events(lo, hi, plain):
-        return [json.dumps({"timestamp": _stamp(e.time_ns), "level": levels[e.level], "message": e.message,
-                            "name": "tracker", "file": "", "line": 0}, allow_nan=False).encode()
-                for e in plan.events[lo:hi]]
+        return [foxglove.log(e.time_ns, e.level, e.message) for e in plan.events[lo:hi]]
 
     def schema_bytes(title, layout, docs):
         return json.dumps(layout_schema(title, layout, docs), indent=1).encode()
@@ -369,15 +280,15 @@ def _channels(plan, config, station):
                  t.time_ns, lambda lo, hi, plain: _rows(angles, angles_columns, lo, hi, plain), f"{plan.rate_hz:g} Hz"),
         _Channel("/hexapod/legs", "tracker.HexapodLegs", schema_bytes("tracker.HexapodLegs", legs, LEGS_DOC),
                  t.time_ns, lambda lo, hi, plain: _rows(legs, legs_columns, lo, hi, plain), f"{plan.rate_hz:g} Hz"),
-        _Channel("/tf", "foxglove.FrameTransforms", foxglove_schema("foxglove.FrameTransforms"),
+        _Channel("/tf", "foxglove.FrameTransforms", foxglove.foxglove_schema("foxglove.FrameTransforms"),
                  t.time_ns[scene_index], tf, f"{plan.rate_hz / step:g} Hz"),
-        _Channel("/hexapod/scene", "foxglove.SceneUpdate", foxglove_schema("foxglove.SceneUpdate"),
+        _Channel("/hexapod/scene", "foxglove.SceneUpdate", foxglove.foxglove_schema("foxglove.SceneUpdate"),
                  t.time_ns[scene_index], scene, f"{plan.rate_hz / step:g} Hz"),
-        _Channel("/satellite/location", "foxglove.LocationFix", foxglove_schema("foxglove.LocationFix"),
+        _Channel("/satellite/location", "foxglove.LocationFix", foxglove.foxglove_schema("foxglove.LocationFix"),
                  track.time_ns, satellite_location, f"{config.plan.geometry_rate_hz:g} Hz"),
-        _Channel("/station/location", "foxglove.LocationFix", foxglove_schema("foxglove.LocationFix"),
+        _Channel("/station/location", "foxglove.LocationFix", foxglove.foxglove_schema("foxglove.LocationFix"),
                  station_times, station_location, "once"),
-        _Channel("/events", "foxglove.Log", foxglove_schema("foxglove.Log"), event_times, events, "per event"),
+        _Channel("/events", "foxglove.Log", foxglove.foxglove_schema("foxglove.Log"), event_times, events, "per event"),
     ]
 
 

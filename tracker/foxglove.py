@@ -1,0 +1,112 @@
+"""Messages on Foxglove's schemas, JSON-encoded: transforms, the hexapod scene, map fixes, log lines.
+
+They must validate against the published JSON Schemas (vendored in ``tracker/schemas/`` from
+``@foxglove/schemas``; the tests validate every message). Times are ``{"sec", "nsec"}`` of UTC.
+"""
+
+from importlib import resources
+import json
+import math
+
+import numpy as np
+
+LOG_LEVELS = {"INFO": 2, "WARNING": 3, "ERROR": 4}  # foxglove.LogLevel
+_IDENTITY = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+_STAMP_MARK = json.dumps({"sec": -1, "nsec": -1})  # placeholder in pre-serialised templates
+
+
+def foxglove_schema(name):
+    """Return the vendored Foxglove JSON Schema ``name`` (e.g. ``"foxglove.Log"``) as bytes."""
+    return resources.files("tracker").joinpath("schemas", f"{name}.json").read_bytes()
+
+
+def stamp(ns):
+    """Return ``{"sec", "nsec"}`` of integer nanoseconds."""
+    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
+
+
+def _quaternion(q):
+    return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
+
+
+def _color(r, g, b, a=1.0):
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+def frame_transforms(ns, base_in_enu_xyzw, platform_position_m, platform_xyzw):
+    """Return a ``foxglove.FrameTransforms``: station_enu -> hexapod_base -> platform."""
+    return json.dumps({"transforms": [
+        {"timestamp": stamp(ns), "parent_frame_id": "station_enu", "child_frame_id": "hexapod_base",
+         "translation": {"x": 0.0, "y": 0.0, "z": 0.0}, "rotation": _quaternion(base_in_enu_xyzw)},
+        {"timestamp": stamp(ns), "parent_frame_id": "hexapod_base", "child_frame_id": "platform",
+         "translation": dict(zip("xyz", map(float, platform_position_m))), "rotation": _quaternion(platform_xyzw)},
+    ]}, allow_nan=False).encode()
+
+
+def location_fix(ns, frame, latitude_deg, longitude_deg, altitude_m):
+    """Return a ``foxglove.LocationFix`` (no covariance)."""
+    return json.dumps({"timestamp": stamp(ns), "frame_id": frame, "latitude": float(latitude_deg),
+                       "longitude": (float(longitude_deg) + 180.0) % 360.0 - 180.0, "altitude": float(altitude_m),
+                       "position_covariance": [0.0] * 9, "position_covariance_type": 0}, allow_nan=False).encode()
+
+
+def log(ns, level, message):
+    """Return a ``foxglove.Log`` line from tracker."""
+    return json.dumps({"timestamp": stamp(ns), "level": LOG_LEVELS[level], "message": message, "name": "tracker",
+                       "file": "", "line": 0}, allow_nan=False).encode()
+
+
+def _entity(frame, name, lines=(), arrows=()):
+    return {"timestamp": {"sec": -1, "nsec": -1}, "frame_id": frame, "id": name, "lifetime": {"sec": 0, "nsec": 0},
+            "frame_locked": True, "metadata": [], "arrows": list(arrows), "cubes": [], "spheres": [],
+            "cylinders": [], "lines": list(lines), "triangles": [], "texts": [], "models": []}
+
+
+def _loop(points, rgba):
+    return {"type": 1, "pose": _IDENTITY, "thickness": 0.02, "scale_invariant": False,
+            "points": [dict(zip("xyz", map(float, p))) for p in points], "color": rgba, "colors": [], "indices": []}
+
+
+class HexapodScene:
+    """Builds ``foxglove.SceneUpdate`` messages of the hexapod: base and platform outlines, the six legs
+    coloured by stroke margin (green with room to spare, red at a stroke limit), and the beam.
+
+    The constant entities are serialised once and the legs entity is a format template: ``json.dumps``
+    of the nested dictionaries cost ~100 us a message.
+    """
+
+    def __init__(self, base_joints_m, platform_joints_m, stroke_min_m, stroke_max_m):
+        self.base = np.asarray(base_joints_m, dtype=float)
+        self.platform = np.asarray(platform_joints_m, dtype=float)
+        self.stroke = (stroke_min_m, stroke_max_m)
+        # the beam along the platform's +z: an arrow points along its pose's +x, turned by -90 deg about y
+        beam = {"pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                         "orientation": {"x": 0.0, "y": -math.sqrt(0.5), "z": 0.0, "w": math.sqrt(0.5)}},
+                "shaft_length": 2.0, "shaft_diameter": 0.02, "head_length": 0.15, "head_diameter": 0.06,
+                "color": _color(1.0, 0.1, 0.1, 0.9)}
+        self._constant = ",".join(json.dumps(e, allow_nan=False) for e in (
+            _entity("hexapod_base", "base", [_loop(self.base, _color(0.6, 0.6, 0.6))]),
+            _entity("platform", "platform", [_loop(self.platform, _color(0.2, 0.5, 1.0))]),
+            _entity("platform", "beam", arrows=[beam]),
+        ))
+        point = '{"x": %r, "y": %r, "z": %r}'
+        rgba = '{"r": %r, "g": %r, "b": 0.1, "a": 1.0}'
+        legs = json.dumps(_entity("hexapod_base", "legs", [{
+            "type": 2, "pose": _IDENTITY, "thickness": 0.03, "scale_invariant": False, "points": ["@P"],
+            "color": _color(1.0, 1.0, 1.0), "colors": ["@C"], "indices": []}]))
+        self._legs = legs.replace('"@P"', ", ".join([point] * 12)).replace('"@C"', ", ".join([rgba] * 12))
+        self._base_points = [tuple(map(float, b)) for b in self.base]
+
+    def message(self, ns, position_m, rotation, lengths_m):
+        """Return the scene at one pose: platform centre, rotation ``(3, 3)``, leg lengths ``(6,)``."""
+        low, high = self.stroke
+        top = (np.asarray(position_m) + self.platform @ np.asarray(rotation).T).tolist()
+        margin = np.clip(np.minimum(lengths_m - low, high - lengths_m) / ((high - low) / 2.0), 0.0, 1.0).tolist()
+        points, colours = [], []
+        for leg in range(6):
+            points += [*self._base_points[leg], *top[leg]]
+            colours += [1.0 - margin[leg], margin[leg]] * 2
+        now = json.dumps(stamp(ns))
+        legs = (self._legs % (*points, *colours)).replace(_STAMP_MARK, now)
+        return ('{"deletions": [], "entities": [' + self._constant.replace(_STAMP_MARK, now) + ", " + legs
+                + "]}").encode()

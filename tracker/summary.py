@@ -1,0 +1,96 @@
+"""The pass summary: what the operator reads before a night of tracking, as one JSON-able dict.
+
+Pure: from a :class:`~tracker.plan.Plan` and its inputs; :mod:`tracker.render` prints it and
+:mod:`tracker.recording` stores it in the MCAP metadata.
+"""
+
+import datetime as dt
+import math
+
+import numpy as np
+
+from .limits import describe_violation
+from .orientation import rotation_matrix
+from .plan import UNIX_EPOCH
+
+
+def _iso(ns):
+    seconds, nanos = divmod(int(ns), 1_000_000_000)
+    when = UNIX_EPOCH + dt.timedelta(seconds=seconds)
+    return when.strftime("%Y-%m-%dT%H:%M:%S.") + f"{nanos // 1_000_000:03d}Z"
+
+
+def _extreme(values, time_ns, unit_scale=1.0, smallest=False):
+    """``{"value", "leg", "time_utc"}`` of the largest (or smallest) element of ``values`` (N,) or (N, 6)."""
+    v = np.asarray(values, dtype=float)
+    flat = int(np.argmin(v) if smallest else np.argmax(v))
+    row, leg = (divmod(flat, v.shape[1]) if v.ndim == 2 else (flat, None))
+    out = {"value": float(v.reshape(-1)[flat] * unit_scale), "time_utc": _iso(time_ns[row])}
+    if leg is not None:
+        out["leg"] = int(leg) + 1
+    if not math.isfinite(out["value"]):
+        out["value"] = None
+    return out
+
+
+def summarize(plan, config, station, element_set):
+    """Return the pass summary: what the operator reads before the night, as one JSON-able dict."""
+    from .render import pass_record
+
+    t, p = plan.trajectory, plan.pass_
+    limits = config.limits
+    stroke_margin = np.minimum(t.length_m - limits.stroke_min_m, limits.stroke_max_m - t.length_m)
+    q = rotation_matrix(t.alpha_rad[:1], t.beta_rad[:1], plan.convention)
+    counts = {}
+    for v in plan.violations:
+        counts[v.kind] = counts.get(v.kind, 0) + 1
+    warnings = list(plan.warnings)
+    singular = [v for v in plan.violations if v.kind == "SINGULAR"]
+    if singular:
+        worst = max(v.worst for v in singular)
+        warnings.append(
+            f"the trajectory passes near singular poses of this hexapod ({len(singular)} stretch(es), Jacobian "
+            f"condition up to {worst:.3g} > {limits.condition_max:g}): legs cannot hold the platform's attitude "
+            "there; consider the other orientation convention, another home position, or a mount yaw")
+    if any(v.kind == "POINTING" for v in plan.violations):
+        warnings.append(f"the actuator tolerance of +-{config.actuator_tolerance_m * 1e3:g} mm gives a boresight error "
+                        f"over the eq. (23) budget of {plan.orientation_budget_rad * 1e3:.4f} mrad in places")
+    for kind in ("STROKE", "SPEED", "ACCELERATION", "TILT"):
+        if counts.get(kind):
+            warnings.append(f"{kind.lower()} limit violated ({counts[kind]} stretch(es))")
+    if any(v.kind == "SUN" for v in plan.violations):
+        warnings.append(f"the boresight comes within the {station.sun_exclusion_deg:g} deg Sun exclusion")
+    sun_min = float(np.degrees(t.sun_separation_rad.min()))
+    return {
+        "satellite": p.satellite,
+        "catalog_number": p.catalog_number,
+        "element_set_epoch_utc": element_set.epoch_utc.strftime("%Y-%m-%dT%H:%M:%S.%f")[:-3] + "Z",
+        "station": station.name,
+        "pass": pass_record(None, p),
+        "orientation": plan.convention.value,
+        "tracked": {"start_utc": _iso(t.time_ns[0]), "end_utc": _iso(t.time_ns[-1]),
+                    "duration_s": (int(t.time_ns[-1]) - int(t.time_ns[0])) / 1e9, "samples": len(t),
+                    "rate_hz": plan.rate_hz},
+        "entry_pose": {"time_utc": _iso(t.time_ns[0]), "alpha_rad": float(t.alpha_rad[0]),
+                       "beta_rad": float(t.beta_rad[0]), "yaw_rad": float(t.yaw_rad[0]),
+                       "position_m": [float(v) for v in t.position_m],
+                       "boresight_base": [float(v) for v in q[0, :, 2]],
+                       "length_mm": [float(v) for v in t.length_m[0] * 1e3]},
+        "max_leg_speed_mm_s": _extreme(np.abs(t.velocity_m_s), t.time_ns, 1e3),
+        "max_leg_acceleration_mm_s2": _extreme(np.abs(t.acceleration_m_s2), t.time_ns, 1e3),
+        "max_envelope_worst_mm": _extreme(t.worst_m, t.time_ns, 1e3),
+        "max_envelope_rss_mm": _extreme(t.rss_m, t.time_ns, 1e3),
+        "min_stroke_margin_mm": _extreme(stroke_margin, t.time_ns, 1e3, smallest=True),
+        "min_sun_separation_deg": sun_min,
+        "sun_margin_deg": sun_min - station.sun_exclusion_deg,
+        "max_jacobian_condition": _extreme(t.condition, t.time_ns),
+        "max_pointing_error_mrad": _extreme(t.pointing_error_rad, t.time_ns, 1e3),
+        "orientation_budget_mrad": plan.orientation_budget_rad * 1e3,
+        "actuator_tolerance_mm": config.actuator_tolerance_m * 1e3,
+        "violations": [{"kind": v.kind, "leg": v.leg or None, "start_utc": _iso(v.start_ns), "end_utc": _iso(v.end_ns),
+                        "samples": v.samples, "worst": v.worst, "unit": v.unit,
+                        "description": describe_violation(v, config, station)} for v in plan.violations],
+        "violation_count": sum(1 for v in plan.violations if v.kind != "SUN"),
+        "warnings": warnings,
+        "interpolation": plan.interpolation,
+    }
