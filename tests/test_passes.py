@@ -132,6 +132,7 @@ def test_all_satellites_of_a_file_by_default(capsys):
     (lambda d: None, ["--station", "95,0,0"], "--station: latitude_deg: must be within [-90, 90], got 95"),
     (lambda d: None, ["--start", "2027-02-01T00:00:00Z"], "beyond the 14-day limit; get a fresh one, or pass --allow-stale"),
     (lambda d: None, ["--start", "yesterday"], "--start: not an ISO 8601 time"),
+    (lambda d: None, ["--start", "2026-12-20T00:00:00Z", "--days", "10"], "is 16.0 days from 2026-12-30"),
 ])
 def test_bad_input_paths(capsys, tmp_path, setup, args, message):
     setup(tmp_path)

@@ -268,7 +268,10 @@ def run_passes(args, out):
     ephemeris = load_ephemeris()
     found = []
     for element_set in chosen:
-        warning = check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days,
+        # the whole window must be within the element set's validity: check both ends
+        farthest = max((start, end), key=lambda when: abs(element_set.age_days(when)))
+        check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days, args.allow_stale)
+        warning = check_age(element_set, farthest, config.orbit.warn_age_days, config.orbit.max_age_days,
                             args.allow_stale)
         if warning:
             notes.append(warning)
