@@ -168,7 +168,10 @@ def plan_pass(sat, element_set, station, orientation, ephemeris, pass_, config, 
                         f"{pass_.trackable_end_utc:%H:%M:%S.%f}Z holds fewer than two samples at {rate_hz:g} Hz")
     step = config.plan.geometry_step_s
     context = (sat, station, orientation, ephemeris, origin)
-    coarse = sample_geometry(*context, coarse_knots(offsets, step)) if interpolate else None
+    track_offsets, track_ns = sample_grid(origin, pass_.rise_utc, pass_.set_utc, geometry_rate_hz)
+    # one coarse Skyfield run covers the pass and its commanded window
+    coarse = (sample_geometry(*context, coarse_knots(np.concatenate([offsets, track_offsets]), step))
+              if interpolate else None)
     geometry_cfg = config.geometry
     position = np.asarray(geometry_cfg.home_position_m, dtype=float)
     n = len(offsets)
@@ -206,8 +209,7 @@ def plan_pass(sat, element_set, station, orientation, ephemeris, pass_, config, 
                             velocity_m_s=velocity, acceleration_m_s2=acceleration, worst_m=worst, rss_m=rss,
                             condition=condition, pointing_error_rad=error, leg_flags=legs, pose_flags=poses,
                             sun_separation_rad=sun_sep)
-    track = _pass_track(context, coarse if interpolate else None, pass_, origin, station, config, geometry_rate_hz,
-                        interpolate, time_ns)
+    track = _pass_track(context, coarse, track_offsets, track_ns, station, config, time_ns)
     violations = find_violations(trajectory, config, station)
     events = _events(pass_, trajectory, violations, station)
     if progress:
@@ -218,15 +220,11 @@ def plan_pass(sat, element_set, station, orientation, ephemeris, pass_, config, 
                 orientation_budget_rad=config.budget.orientation_rad, interpolation=method)
 
 
-def _pass_track(context, coarse, pass_, origin, station, config, rate_hz, interpolate, trajectory_ns):
+def _pass_track(context, coarse, offsets, time_ns, station, config, trajectory_ns):
+    """The pass from rise to set (``offsets``), interpolated from ``coarse`` (None: Skyfield at each)."""
     from .station import geodetic_from_itrs
 
-    offsets, time_ns = sample_grid(origin, pass_.rise_utc, pass_.set_utc, rate_hz)
-    if interpolate:
-        coarse = sample_geometry(*context, coarse_knots(offsets, config.plan.geometry_step_s))
-        g = interpolate_geometry(coarse, offsets)
-    else:
-        g = sample_geometry(*context, offsets)
+    g = interpolate_geometry(coarse, offsets) if coarse is not None else sample_geometry(*context, offsets)
     p = pointing(g, station, config.pointing.command, config.pointing.refraction)
     lat, lon, height = geodetic_from_itrs(g.satellite_itrs_m)
     tracked = (time_ns >= trajectory_ns[0]) & (time_ns <= trajectory_ns[-1])
