@@ -324,10 +324,11 @@ def _find_pass(args, config, element_set, sat, station, orientation, ephemeris, 
     from .elements import check_age
     from .errors import PassError
     from .orbit import check_coverage
-    from .passes import find_passes
+    from .passes import find_passes, first_trackable_pass
 
     start = _start(args, config, element_set, notes)
-    warning = check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days, args.allow_stale)
+    check_age(element_set, start, config.orbit.warn_age_days, config.orbit.max_age_days, args.allow_stale)
+    search = (sat, element_set, station, orientation, ephemeris)
     if args.pass_number is not None:
         if not 0.0 < args.days <= 31.0:
             raise ConfigError(f"--days: must be within (0, 31], got {args.days:g}")
@@ -335,8 +336,7 @@ def _find_pass(args, config, element_set, sat, station, orientation, ephemeris, 
             raise ConfigError(f"--pass: must be >= 1, got {args.pass_number}")
         end = start + dt.timedelta(days=args.days)
         check_coverage(orientation, start, end)
-        found = find_passes(sat, element_set, station, orientation, ephemeris, start, end, config.pointing,
-                            config.beta_max_rad)
+        found = find_passes(*search, start, end, config.pointing, config.beta_max_rad)
         if args.pass_number > len(found):
             raise PassError(f"no pass {args.pass_number}: {len(found)} pass(es) from {start:%Y-%m-%dT%H:%M:%SZ} in "
                             f"{args.days:g} day(s) (see tracker passes)")
@@ -345,38 +345,23 @@ def _find_pass(args, config, element_set, sat, station, orientation, ephemeris, 
         validity_end = element_set.epoch_utc + dt.timedelta(days=config.orbit.max_age_days)
         if args.allow_stale:
             validity_end = max(validity_end, start + dt.timedelta(days=config.orbit.max_age_days))
-
-        def first_trackable(begin):
-            window_start = begin
-            while window_start < validity_end:
-                window_end = min(window_start + dt.timedelta(days=1), validity_end)
-                check_coverage(orientation, window_start, window_end)
-                for candidate in find_passes(sat, element_set, station, orientation, ephemeris, window_start,
-                                             window_end, config.pointing, config.beta_max_rad):
-                    if candidate.trackable and candidate.trackable_end_utc > begin:
-                        return candidate
-                window_start = window_end
-            return None
-
-        chosen = first_trackable(start)
+        check_coverage(orientation, min(start, element_set.epoch_utc), validity_end)
+        chosen = first_trackable_pass(*search, start, validity_end, config.pointing, config.beta_max_rad)
         if chosen is None and args.start == "auto" and start != element_set.epoch_utc:
             # the defaults must work on any date: with no pass left in the validity, plan from the epoch
             notes.append(f"no trackable pass from now to the end of the element set's validity "
                          f"({validity_end:%Y-%m-%dT%H:%M:%SZ}); planning from its epoch "
                          f"{element_set.epoch_utc:%Y-%m-%dT%H:%M:%SZ} (give --start to choose)")
             start = element_set.epoch_utc
-            warning = None
-            chosen = first_trackable(start)
+            chosen = first_trackable_pass(*search, start, validity_end, config.pointing, config.beta_max_rad)
         if chosen is None:
             raise PassError(f"no pass of {element_set.name or element_set.catalog_number} enters the workspace between "
                             f"{start:%Y-%m-%dT%H:%M:%SZ} and the end of the element set's validity "
                             f"{validity_end:%Y-%m-%dT%H:%M:%SZ}")
+    warning = check_age(element_set, chosen.culmination_utc, config.orbit.warn_age_days, config.orbit.max_age_days,
+                        True)
     if warning:
         notes.append(warning)
-    age_warning = check_age(element_set, chosen.culmination_utc, config.orbit.warn_age_days, config.orbit.max_age_days,
-                            True)
-    if age_warning and age_warning not in notes and not warning:
-        notes.append(age_warning)
     return chosen
 
 

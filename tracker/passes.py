@@ -151,6 +151,23 @@ def find_passes(sat, element_set, station, orientation, ephemeris, start_utc, en
     return passes
 
 
+def first_trackable_pass(sat, element_set, station, orientation, ephemeris, start_utc, end_utc, pointing_settings,
+                         beta_max_rad):
+    """Return the first pass whose trackable window ends after ``start_utc``, searching day by day up to
+    ``end_utc`` (a pass under way at the start counts); None when there is none."""
+    import datetime as dt
+
+    window_start = start_utc
+    while window_start < end_utc:
+        window_end = min(window_start + dt.timedelta(days=1), end_utc)
+        for candidate in find_passes(sat, element_set, station, orientation, ephemeris, window_start, window_end,
+                                     pointing_settings, beta_max_rad):
+            if candidate.trackable and candidate.trackable_end_utc > start_utc:
+                return candidate
+        window_start = window_end
+    return None
+
+
 def _describe(context, element_set, station, settings, beta_max_rad, origin, rise, culm, set_, el_max):
     def at(offset):
         return origin + dt.timedelta(seconds=float(offset))
