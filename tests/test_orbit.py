@@ -92,6 +92,17 @@ def test_the_search_route_gives_the_same_positions(world, pass_window):
     assert np.max(np.linalg.norm(full - light, axis=1)) < 1e-6
 
 
+def test_rough_elevation_is_within_arcseconds(world, pass_window):
+    from tracker.orbit import rough_elevation_deg
+
+    config, orientation, ephemeris, _, sat = world
+    offsets = np.linspace(0.0, 86400.0, 500)
+    exact = azimuth_elevation_deg(sample_geometry(sat, config.station, orientation, ephemeris, SAMPLE_EPOCH,
+                                                  offsets).position_enu_m)[1]
+    rough = rough_elevation_deg(sat, config.station, orientation, SAMPLE_EPOCH, offsets)
+    assert np.max(np.abs(rough - exact)) < 5.0 / 3600  # degrees
+
+
 def test_velocity_is_the_derivative_of_position(world, pass_window):
     from skyfield.api import wgs84
     from skyfield.framelib import itrs

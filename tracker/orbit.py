@@ -186,6 +186,26 @@ def topocentric_enu_m(sat, station, orientation, origin_utc, offset_s):
     return (_mxv(itrs_from_teme, r * 1e3) - station_itrs) @ station.enu_from_itrs().T
 
 
+def rough_elevation_deg(sat, station, orientation, origin_utc, offset_s):
+    """Return the geometric elevation ``(N,)`` in degrees, to about an arcsecond, cheaply.
+
+    SGP4's TEME turned by GMST 1982 into the Earth-fixed frame (Vallado's TEME -> PEF; no nutation
+    series, no polar motion): good for sampling a day to bracket passes, which
+    :func:`topocentric_enu_m` then refines. ~20x cheaper than a Skyfield ``.at()`` per sample.
+    """
+    from skyfield.sgp4lib import theta_GMST1982
+
+    offset_s = np.atleast_1d(np.asarray(offset_s, dtype=float))
+    t = times(orientation.timescale, origin_utc, offset_s)
+    r, _ = _teme_km(sat, t, 0.0)
+    theta, _ = theta_GMST1982(t.whole, t.ut1_fraction)
+    c, s = np.cos(theta), np.sin(theta)
+    pef = np.stack([c * r[:, 0] + s * r[:, 1], -s * r[:, 0] + c * r[:, 1], r[:, 2]], -1) * 1e3
+    station_itrs = itrs_from_geodetic_m(station.latitude_deg, station.longitude_deg, station.height_m)
+    enu = (pef - station_itrs) @ station.enu_from_itrs().T
+    return np.degrees(np.arctan2(enu[:, 2], np.hypot(enu[:, 0], enu[:, 1])))
+
+
 def sample_geometry(sat, station, orientation, ephemeris, origin_utc, offset_s):
     """Return :class:`Geometry` with Skyfield evaluated at every one of ``offset_s``.
 

@@ -14,7 +14,7 @@ from typing import Optional
 
 import numpy as np
 
-from .orbit import geometry, sample_geometry, topocentric_enu_m
+from .orbit import geometry, rough_elevation_deg, sample_geometry, topocentric_enu_m
 from .pointing import pointing
 from .station import azimuth_elevation_deg
 
@@ -119,7 +119,7 @@ def find_passes(sat, element_set, station, orientation, ephemeris, start_utc, en
     span = (end_utc - origin).total_seconds()
     margin = 1500.0  # a whole LEO pass on either side, so passes under way at the edges are complete
     grid = np.arange(-margin, span + margin + SEARCH_STEP_S, SEARCH_STEP_S)
-    el = _elevation(context, grid)
+    el = rough_elevation_deg(sat, station, orientation, origin, grid)  # brackets only; refined below
     interior = np.arange(1, len(grid) - 1)
     peaks = interior[(el[interior] >= el[interior - 1]) & (el[interior] > el[interior + 1]) & (el[interior] > -30.0)]
     if len(peaks) == 0:
