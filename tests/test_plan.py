@@ -371,3 +371,36 @@ def test_the_defaults_work_on_any_date(tmp_path, capsys, monkeypatch, now, rise,
         assert any(w.startswith(note) for w in doc["warnings"])
     else:
         assert not any("epoch" in w for w in doc["warnings"])
+
+
+def test_accelerations_do_not_depend_on_the_rate():
+    """A non-smooth commanded direction shows as acceleration spikes at 1 kHz (Skyfield's iterative
+    refraction did; tests/test_pointing.py checks that one directly): the same stretch low in the sky at
+    50 Hz and at 1 kHz must give the same accelerations, and no jumps beyond the C1 Hermite knots'."""
+    from dataclasses import replace
+
+    from tracker.config import load_config
+    from tracker.elements import parse_elements
+    from tracker.orbit import builtin_earth_orientation, load_ephemeris, satellite
+    from tracker.paperdata import shipped_file
+    from tracker.passes import first_trackable_pass
+    from tracker.plan import plan_pass
+
+    config = load_config()
+    orientation, ephemeris = builtin_earth_orientation(), load_ephemeris()
+    e = parse_elements(shipped_file("cubesat-350km.tle").read_text(), "sample")[0]
+    sat = satellite(e, orientation.timescale)
+    start = dt.datetime(2026, 12, 14, tzinfo=dt.timezone.utc)
+    p = first_trackable_pass(sat, e, config.station, orientation, ephemeris, start, start + dt.timedelta(days=1),
+                             config.pointing, config.beta_max_rad)
+    # 20 s low in the sky, 12 to 19 deg elevation, where refraction is a few arcminutes
+    low = replace(p, trackable_start_utc=p.rise_utc + dt.timedelta(seconds=15),
+                  trackable_end_utc=p.rise_utc + dt.timedelta(seconds=35))
+    slow = plan_pass(sat, e, config.station, orientation, ephemeris, low, config, "tilt", 50.0).trajectory
+    fast = plan_pass(sat, e, config.station, orientation, ephemeris, low, config, "tilt", 1000.0).trajectory
+    common = np.isin(fast.time_ns, slow.time_ns)
+    assert common.sum() == len(slow.time_ns)
+    a_slow, a_fast = slow.acceleration_m_s2[1:-1], fast.acceleration_m_s2[common][1:-1]
+    assert np.max(np.abs(a_fast - a_slow)) < 0.02 * np.max(np.abs(a_slow))
+    jumps = np.max(np.abs(np.diff(fast.acceleration_m_s2, axis=0)))
+    assert jumps < 0.01 * np.max(np.abs(a_slow))  # C1 Hermite knots: steps of ~0.2 %

@@ -52,13 +52,34 @@ def point_ahead_eq1_rad(v_perp_m_s):
     return 2.0 * np.asarray(v_perp_m_s, dtype=float) / C_M_PER_S
 
 
-def refract_direction(direction_enu, weather):
-    """Return unit ENU directions raised by atmospheric refraction (Skyfield's ``refract`` model)."""
-    from skyfield.earthlib import refract
+def _unit_or_zero(v):
+    length = np.linalg.norm(v, axis=-1)[..., None]
+    return np.divide(v, length, out=np.zeros_like(v), where=length > 0)
 
+
+def refracted_elevation_deg(elevation_deg, weather, iterations=8):
+    """Return the apparent elevation of a geometric one, in degrees (Skyfield's refraction model).
+
+    Skyfield's ``refraction(apparent)`` (Bennett's formula, scaled by pressure and temperature)
+    inverted by a fixed number of fixed-point steps. Skyfield's own ``refract`` stops at a 3e-5 deg
+    tolerance, so its result jumps by up to 0.5 urad when the step count changes: at 1 kHz that is a
+    visible spike in the leg accelerations. The map contracts by |dR/dh| < 0.01, so eight steps
+    converge to rounding, and the result is a smooth function of the input.
+    """
+    from skyfield.earthlib import refraction
+
+    geometric = np.asarray(elevation_deg, dtype=float)
+    apparent = geometric
+    for _ in range(iterations):
+        apparent = geometric + refraction(apparent, weather.temperature_c, weather.pressure_mbar)
+    return apparent
+
+
+def refract_direction(direction_enu, weather):
+    """Return unit ENU directions raised by atmospheric refraction, azimuth unchanged."""
     d = unit(direction_enu)
     az, el = azimuth_elevation_deg(d)
-    el_apparent = np.radians(refract(el, weather.temperature_c, weather.pressure_mbar))
+    el_apparent = np.radians(refracted_elevation_deg(el, weather))
     az = np.radians(az)
     return np.stack([np.cos(el_apparent) * np.sin(az), np.cos(el_apparent) * np.cos(az), np.sin(el_apparent)], -1)
 
@@ -72,8 +93,6 @@ def pointing(geometry, station, command="transmit", refraction=True, reference_a
     alpha from a previous stretch of the same trajectory (see
     :func:`~tracker.orientation.angles_from_direction`).
     """
-    from skyfield.earthlib import refract
-
     weather = station.refraction_weather()
     rho = geometry.position_enu_m
     range_m = np.linalg.norm(rho, axis=1)
@@ -89,13 +108,13 @@ def pointing(geometry, station, command="transmit", refraction=True, reference_a
     return Pointing(
         azimuth_deg=az,
         elevation_deg=el,
-        elevation_refracted_deg=refract(el, weather.temperature_c, weather.pressure_mbar),
+        elevation_refracted_deg=refracted_elevation_deg(el, weather),
         range_m=range_m,
         range_rate_m_s=np.einsum("ni,ni->n", rho, geometry.velocity_enu_m_s) / range_m,
         v_perp_m_s=v_perp,
         point_ahead_rad=point_ahead_eq1_rad(v_perp),
         point_ahead_exact_rad=angle_between_rad(geometry.transmit_enu, geometry.receive_enu),
-        point_ahead_direction_enu=unit(geometry.transmit_enu - geometry.receive_enu),
+        point_ahead_direction_enu=_unit_or_zero(geometry.transmit_enu - geometry.receive_enu),
         transmit_enu=geometry.transmit_enu,
         receive_enu=geometry.receive_enu,
         commanded_enu=commanded,
