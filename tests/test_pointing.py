@@ -18,7 +18,6 @@ def _geometry(rho_enu, velocity_enu, n=1):
     """A geometry with the satellite at ``rho_enu`` moving at ``velocity_enu`` (inertial = rotating here)."""
     rho = np.tile(rho_enu, (n, 1)).astype(float)
     v = np.tile(velocity_enu, (n, 1)).astype(float)
-    los = unit(rho)
     tau = np.linalg.norm(rho, axis=1) / C
     receive = unit(rho - v * tau[:, None])
     transmit = unit(rho + v * tau[:, None])
