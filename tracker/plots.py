@@ -27,25 +27,26 @@ def tolerance_figure(report, path):
         ax = axes.flat[leg]
         mesh = ax.pcolormesh(alpha, beta, report.paper_map_m[..., leg] * 100.0, cmap="viridis", **extent)
         ax.plot(report.paper_min.alpha_rad[leg], report.paper_min.beta_rad[leg], "r+", ms=12)
-        ax.set_title(f"leg {leg + 1}: paper dc_{leg + 1} [cm] (paper convention)")
+        ax.set_title(f"Fig. 7: dc_{leg + 1} [cm], paper reading (+ minimum)", fontsize=10)
         fig.colorbar(mesh, ax=ax)
     pointing = report.pointing[0]
     budget_mrad = report.orientation_budget_rad * 1e3
     for ax, data, title in (
-        (axes.flat[6], pointing.pointing_map_rad, f"boresight error, actuators +-{pointing.actuator_tolerance_m * 1e3:g} mm"),
-        (axes.flat[7], pointing.pointing_map_with_geometry_rad, "boresight error, + Table 1 geometry"),
+        (axes.flat[6], pointing.pointing_map_rad, f"actuators +-{pointing.actuator_tolerance_m * 1e3:g} mm"),
+        (axes.flat[7], pointing.pointing_map_with_geometry_rad, "+ Table 1 geometry"),
     ):
         shown = np.log10(np.clip(data * 1e3, 1e-3, 1e4))
         mesh = ax.pcolormesh(alpha, beta, shown, cmap="magma", **extent)
         ax.contour(alpha, beta, data * 1e3, levels=[budget_mrad], colors="cyan", linewidths=1.0)
-        ax.set_title(f"{title} [log10 mrad] ({report.convention.value}); cyan: eq. (23)")
+        ax.set_title(f"log10 boresight error [mrad], {title}\n({report.convention.value}; cyan: eq. 23 budget)",
+                     fontsize=10)
         fig.colorbar(mesh, ax=ax)
     ax = axes.flat[8]
     cond = np.log10(np.clip(report.conditioning.condition_map, 1.0, 1e12))
     mesh = ax.pcolormesh(alpha, beta, cond, cmap="cividis", **extent)
     ax.contour(alpha, beta, report.conditioning.condition_map, levels=[report.conditioning.threshold],
                colors="red", linewidths=1.0)
-    ax.set_title(f"log10 Jacobian condition ({report.convention.value}); red: threshold")
+    ax.set_title(f"log10 Jacobian condition\n({report.convention.value}; red: threshold)", fontsize=10)
     fig.colorbar(mesh, ax=ax)
     for ax in axes.flat:
         ax.set_xlabel("alpha [rad]")
