@@ -78,35 +78,51 @@ def _refine(objective, start, lower, upper):
     return result.x, float(result.fun)
 
 
+def _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign, leg):
+    """Return ``(value, point)``: the best of Nelder-Mead runs from the grid points ``starts``.
+
+    ``evaluate`` maps points ``(M, d)`` to ``(M, 6)``; ``values`` is ``sign * evaluate(points)``. Each
+    run stays within two grid steps of its start, clipped to the domain box, so it refines that
+    point's neighbourhood (its boundary and kinks included) and never loses the grid value.
+    """
+    best_value, best_x = np.inf, None
+    for flat in starts:
+        x0 = points[flat]
+        lower = np.maximum(x0 - 2 * step, lower_box)
+        upper = np.minimum(x0 + 2 * step, upper_box)
+
+        def objective(x):
+            return sign * evaluate(x[None])[0, leg]
+
+        x, value = _refine(objective, x0, lower, upper)
+        if values[flat, leg] <= value:
+            x, value = x0, values[flat, leg]
+        if value < best_value:
+            best_value, best_x = value, x
+    return best_value, best_x
+
+
 def _extrema_over_grid(evaluate, domain, sign, candidates=6):
-    """Return :class:`LegExtrema` of ``sign * evaluate`` minimised over the domain for each leg.
+    """Return ``(values, alpha, beta)``, each ``(6,)``: ``sign * evaluate`` minimised over the domain per leg.
 
     ``evaluate(alpha, beta)`` takes ``(M,)`` arrays and returns ``(M, 6)`` metres. ``sign=+1`` finds
-    minima, ``-1`` maxima.
+    minima, ``-1`` maxima. Refined from the grid's best local minima of each leg (alpha periodic).
     """
     alpha, beta = domain.grid()
-    values = sign * evaluate(alpha.ravel(), beta.ravel()).reshape(alpha.shape + (6,))
-    d_alpha = 2.0 * math.pi / domain.alpha_steps
-    d_beta = domain.beta_max_rad / max(domain.beta_steps - 1, 1)
-    best_value, best_alpha, best_beta = np.empty(6), np.empty(6), np.empty(6)
+    points = np.stack([alpha.ravel(), beta.ravel()], -1)
+
+    def at(x):
+        return evaluate(x[:, 0], x[:, 1])
+
+    values = sign * at(points)
+    step = np.array([2.0 * math.pi / domain.alpha_steps, domain.beta_max_rad / max(domain.beta_steps - 1, 1)])
+    lower_box, upper_box = np.array([-np.inf, 0.0]), np.array([np.inf, domain.beta_max_rad])
+    out = np.empty((6, 3))
     for leg in range(6):
-        best = (np.inf, 0.0, 0.0)
-        for flat in _local_minima(values[..., leg], candidates):
-            a0, b0 = alpha.ravel()[flat], beta.ravel()[flat]
-            lower = (a0 - 2 * d_alpha, max(0.0, b0 - 2 * d_beta))
-            upper = (a0 + 2 * d_alpha, min(domain.beta_max_rad, b0 + 2 * d_beta))
-
-            def objective(x, leg=leg):
-                return sign * evaluate(np.array([x[0]]), np.array([x[1]]))[0, leg]
-
-            x, value = _refine(objective, np.array([a0, b0]), lower, upper)
-            grid_value = values.ravel().reshape(-1, 6)[flat, leg]
-            if grid_value <= value:  # refinement never loses the grid point
-                x, value = np.array([a0, b0]), grid_value
-            if value < best[0]:
-                best = (value, x[0] % (2.0 * math.pi), x[1])
-        best_value[leg], best_alpha[leg], best_beta[leg] = best
-    return best_value * sign, best_alpha, best_beta
+        starts = _local_minima(values[:, leg].reshape(alpha.shape), candidates)
+        value, x = _best_refined(at, points, values, starts, step, lower_box, upper_box, sign, leg)
+        out[leg] = value * sign, x[0] % (2.0 * math.pi), x[1]
+    return out[:, 0], out[:, 1], out[:, 2]
 
 
 def paper_minima(position_m, geometry, budget, domain):
@@ -257,21 +273,9 @@ def search(geometry, budget, domain, ranges, convention):
         values = sign * evaluate(points)
         value_out, where = np.empty(6), np.empty((6, 5))
         for leg in range(6):
-            best_value, best_x = np.inf, None
-            for flat in np.argsort(values[:, leg])[:4]:
-                x0 = points[flat]
-                lower = np.maximum(x0 - 2 * step, lower_box)
-                upper = np.minimum(x0 + 2 * step, upper_box)
-
-                def objective(x, leg=leg):
-                    return sign * evaluate(x[None])[0, leg]
-
-                x, value = _refine(objective, x0, lower, upper)
-                if values[flat, leg] <= value:
-                    x, value = x0, values[flat, leg]
-                if value < best_value:
-                    best_value, best_x = value, x
-            value_out[leg], where[leg] = best_value * sign, best_x
+            starts = np.argsort(values[:, leg])[:4]
+            best, x = _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign, leg)
+            value_out[leg], where[leg] = best * sign, x
         where[:, 0] %= 2.0 * math.pi
         results.append(LegExtrema(value_out, where[:, 0], where[:, 1], where[:, 2:5]))
     return tuple(results)
