@@ -68,8 +68,9 @@ def read_trajectory(path):
                 raise RecordingError(f"{path}: no /hexapod/legs and /platform/angles channels "
                                      "(not a recording of tracker plan)")
             legs, angles = [], []
+            # unordered iteration (chunk by chunk) and one sort: several times faster than log_time_order
             for _, channel, message in reader.iter_messages(topics=["/hexapod/legs", "/platform/angles"],
-                                                            log_time_order=True):
+                                                            log_time_order=False):
                 (legs if channel.topic == "/hexapod/legs" else angles).append((message.log_time, message.data))
             metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         except (McapError, ValueError, EOFError, OSError) as exc:
@@ -78,9 +79,12 @@ def read_trajectory(path):
             raise RecordingError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {exc})") from None
     if not legs or len(legs) != len(angles):
         raise RecordingError(f"{path}: {len(legs)} leg and {len(angles)} angle messages; expected equal, non-zero")
+    legs.sort(key=lambda item: item[0])
+    angles.sort(key=lambda item: item[0])
     time_ns = np.array([t for t, _ in legs], dtype=np.int64)
-    decoded = [json.loads(d) for _, d in legs]
-    angle_decoded = [json.loads(d) for _, d in angles]
+    # one parse of all messages as a JSON array: the parser's C loop instead of a call per message
+    decoded = json.loads(b"[" + b",".join(d for _, d in legs) + b"]")
+    angle_decoded = json.loads(b"[" + b",".join(d for _, d in angles) + b"]")
     columns = {name: np.array([m[name] for m in decoded]) for name in LEG_FIELDS}
     return RecordedTrajectory(
         time_ns=time_ns,
