@@ -29,13 +29,12 @@ _INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
 
 
 class BulkWriter:
-    """Write an MCAP file to a binary stream; messages arrive in batches already in time order."""
+    """Write an MCAP file to a binary stream; messages arrive in blocks (:meth:`add_block`), one chunk each."""
 
-    def __init__(self, stream, chunk_size=4 * 1024 * 1024, compression_level=2):
+    def __init__(self, stream, compression_level=2):
         import zstandard
 
         self._stream = stream
-        self._chunk_size = chunk_size
         self._compressor = zstandard.ZstdCompressor(level=compression_level)
         self._builder = RecordBuilder()
         self._schemas, self._channels = {}, {}
@@ -140,30 +139,6 @@ class BulkWriter:
             min(low, self._chunk_times[0]), max(high, self._chunk_times[1]))
         self._start_time = low if self._start_time is None else min(low, self._start_time)
         self._end_time = high if self._end_time is None else max(high, self._end_time)
-
-    def add_messages(self, channel_ids, log_times, payloads):
-        """Add messages: ``channel_ids`` ``(M,)``, ``log_times`` ``(M,)`` int ns (also publish time), payloads.
-
-        Batches may be split across chunks; a batch should hold messages in time order (and batches
-        follow each other in time) so that chunks cover disjoint time ranges, as viewers prefer.
-        """
-        channel_ids = np.asarray(channel_ids, dtype=np.uint16)
-        log_times = np.asarray(log_times, dtype=np.int64)
-        m = len(payloads)
-        if m == 0:
-            return
-        start = 0
-        lengths = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=m)
-        sizes = lengths + _MESSAGE_HEADER.itemsize
-        while start < m:
-            # take as many messages as fit in the current chunk (at least one)
-            room = self._chunk_size - self._chunk_bytes
-            cumulative = np.cumsum(sizes[start:])
-            stop = start + max(1, int(np.searchsorted(cumulative, room, side="right")))
-            self._add(channel_ids[start:stop], log_times[start:stop], payloads[start:stop], lengths[start:stop])
-            if self._chunk_bytes >= self._chunk_size:
-                self._finish_chunk()
-            start = stop
 
     def _add(self, channel_ids, log_times, payloads, lengths):
         n = len(payloads)

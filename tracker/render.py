@@ -35,8 +35,10 @@ def table(header, rows, align=None):
 
 # --- tracker tolerances -------------------------------------------------------------------------
 
-def tolerance_document(report, table2, security_reference_m=None):
+def tolerance_document(report, table2):
     """Return the ``--json`` document of ``tracker tolerances``."""
+    from .tolerances import security_factor
+
     paper_overall_min = float(np.min(report.paper_min.value_m))
     table2_min = float(np.min(table2.dc_m))
     legs = []
@@ -69,8 +71,8 @@ def tolerance_document(report, table2, security_reference_m=None):
             "worst_pointing_with_geometry_mrad": finite_or_none(p.worst_pointing_with_geometry_rad * 1e3),
             "worst_with_geometry_alpha_rad": p.worst_with_geometry_alpha_rad,
             "worst_with_geometry_beta_rad": p.worst_with_geometry_beta_rad,
-            "security_factor_paper_reading": (paper_overall_min - p.actuator_tolerance_m) / paper_overall_min,
-            "security_factor_table2": (table2_min - p.actuator_tolerance_m) / table2_min,
+            "security_factor_paper_reading": security_factor(p.actuator_tolerance_m, paper_overall_min),
+            "security_factor_table2": security_factor(p.actuator_tolerance_m, table2_min),
         })
     c = report.conditioning
     document = {
