@@ -2,8 +2,9 @@
 
 mcap's ``Writer.add_message`` costs ~10 us per message (a ``Message`` object, a ``struct.pack`` per
 field, a ``BytesIO`` write); a 1 kHz plan has over a million messages. This writer builds the
-message records of a whole batch with one numpy structured array, joins them with the payloads in
-one ``bytes.join``, and writes message indexes as arrays. Every other record (header, schemas,
+message records of a whole block with one numpy structured array: for equal-length payloads (the
+fixed-layout JSON of :mod:`tracker.fastjson`) headers and payloads are one ``(n, 31 + length)`` byte
+array, otherwise they are joined in one ``bytes.join``; message indexes are arrays too. Every other record (header, schemas,
 channels, chunks, chunk indexes, statistics, metadata, attachments, summary offsets, footer) is
 serialised by the ``mcap`` package's own record classes, so the layout is the package's. The file
 is chunked, zstd-compressed (level 2: on these JSON rows both faster and smaller than level 3),
