@@ -79,6 +79,12 @@ def pose_flags(beta_rad, condition, pointing_error_rad, pointing_budget_rad, sun
     return flags
 
 
+def within_limits(leg_flags_, pose_flags_):
+    """Return ``(N, 6)`` bool: neither the leg nor the pose violates a limit (Sun is only a warning)."""
+    pose_ok = (np.asarray(pose_flags_) & int(POSE_FLAGS)) == 0
+    return ((np.asarray(leg_flags_) & int(LEG_FLAGS)) == 0) & pose_ok[..., None]
+
+
 def flag_names(flags):
     """Return the names of the flags set in one integer, e.g. ``['STROKE', 'SPEED']``."""
     return [v.name for v in Violation if v is not Violation.NONE and int(flags) & int(v)]

@@ -20,7 +20,7 @@ import numpy as np
 from .envelopes import envelope_rss_m, envelope_worst_m, sensitivities
 from .errors import PassError
 from .kinematics import condition_number, jacobian_from_legs
-from .limits import LEG_FLAGS, POSE_FLAGS, find_violations, leg_flags, pose_flags
+from .limits import find_violations, leg_flags, pose_flags, within_limits
 from .orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_geometry, sample_geometry
 from .orientation import Orientation, rotation_matrix, yaw_rad
 from .pointing import pointing
@@ -74,8 +74,7 @@ class Trajectory:
     @property
     def within_limits(self):
         """(N, 6) bool: no limit of the leg, and none of the pose, violated (Sun is only a warning)."""
-        pose_ok = (self.pose_flags & int(POSE_FLAGS)) == 0
-        return ((self.leg_flags & int(LEG_FLAGS)) == 0) & pose_ok[:, None]
+        return within_limits(self.leg_flags, self.pose_flags)
 
     def __len__(self):
         return len(self.time_ns)

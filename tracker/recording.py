@@ -30,7 +30,7 @@ from . import __version__, foxglove
 from .atomic import atomic_path
 from .fastjson import Field, Layout
 from .functions import quaternion_from_matrix
-from .limits import LEG_FLAGS, POSE_FLAGS
+from .limits import within_limits
 from .station import azimuth_elevation_deg
 from .orientation import direction_from_angles, quaternion_xyzw, rotation_matrix
 
@@ -185,7 +185,6 @@ def _channels(plan, config, station):
     def legs_columns(lo, hi):
         length, worst = t.length_m[lo:hi], t.worst_m[lo:hi]
         pose = t.pose_flags[lo:hi]
-        within = ((t.leg_flags[lo:hi] & int(LEG_FLAGS)) == 0) & ((pose & int(POSE_FLAGS)) == 0)[:, None]
         return {
             "t_s": (t.time_ns[lo:hi] - t0) / 1e9,
             "length_mm": length * 1e3,
@@ -195,7 +194,7 @@ def _channels(plan, config, station):
             "envelope_rss_mm": t.rss_m[lo:hi] * 1e3,
             "lower_mm": (length - worst) * 1e3,
             "upper_mm": (length + worst) * 1e3,
-            "within_limits": within,
+            "within_limits": within_limits(t.leg_flags[lo:hi], pose),
             "flags": t.leg_flags[lo:hi],
             "pose_flags": pose,
             "jacobian_condition": np.minimum(t.condition[lo:hi], CONDITION_CAP),
