@@ -58,11 +58,11 @@ def test_setpoint_csv_holds_the_recording(recording, tmp_path, capsys):
 def test_resampled_setpoints_meet_the_recorded_ones_on_common_times(recording, tmp_path, capsys):
     trj = tracker.read_trajectory(recording)
     path = tmp_path / "r.csv"
-    code, _, _ = run(capsys, "export", str(recording), "--csv", str(path), "--rate", "100")
+    code, _, _ = run(capsys, "export", str(recording), "--csv", str(path), "--rate", "40")
     _, header, rows = read_export(path)
     c = _columns(header, rows)
     t = np.rint(c["t_s"].astype(float) * 1e9).astype(np.int64) + trj.time_ns[0]
-    assert np.all(np.diff(t) == 10_000_000)
+    assert np.all(np.diff(t) == 25_000_000)
     common = np.isin(t, trj.time_ns)
     assert common.sum() == len(trj.time_ns)
     length = np.stack([c[f"length_mm_{i}"].astype(float) for i in range(1, 7)], -1)

@@ -44,7 +44,9 @@ def pass_window():
 def test_interpolated_geometry_is_within_a_microradian_of_skyfield_at_every_sample(world, pass_window):
     config, orientation, ephemeris, _, sat = world
     offsets = np.arange(*pass_window, 1.0 / config.plan.rate_hz)  # default rate 50 Hz, default step 1 s
-    reference = sample_line_of_sight(_obs(sat, config.station, orientation, ephemeris), SAMPLE_EPOCH, offsets)
+    observation = _obs(sat, config.station, orientation, ephemeris)
+    parts = [sample_line_of_sight(observation, SAMPLE_EPOCH, offsets[k:k + 2000]) for k in range(0, len(offsets), 2000)]
+    reference = type(parts[0])(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in parts[0].__dataclass_fields__})
     fast = line_of_sight(_obs(sat, config.station, orientation, ephemeris), SAMPLE_EPOCH, offsets, config.plan.geometry_step_s)
     for name in ("position_enu_m", "receive_enu", "transmit_enu", "sun_enu"):
         error = angle_between_rad(getattr(reference, name), getattr(fast, name)).max()

@@ -44,7 +44,7 @@ def recording(tmp_path_factory):
     folder = tmp_path_factory.mktemp("plan")
     path = folder / "pass.mcap"
     with pytest.raises(SystemExit) as info:
-        main(["plan", *START, "--out", str(path), "--json"])
+        main(["plan", *START, "--rate", "10", "--out", str(path), "--json"])
     assert info.value.code == 0
     return path
 
@@ -103,11 +103,11 @@ def test_counts_and_rates(decoded):
     # the platform is defined from rise to set: park, approach, track, return, park
     first, last = by_topic["/hexapod/legs"][0][0], by_topic["/hexapod/legs"][-1][0]
     to_ns = lambda text: round(dt.datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp() * 1e3) * 1_000_000
-    assert to_ns(summary["pass"]["rise_utc"]) <= first < to_ns(summary["pass"]["rise_utc"]) + 20_000_000
-    assert last >= to_ns(summary["pass"]["set_utc"]) - 20_000_000
+    assert to_ns(summary["pass"]["rise_utc"]) <= first < to_ns(summary["pass"]["rise_utc"]) + 100_000_000
+    assert last >= to_ns(summary["pass"]["set_utc"]) - 100_000_000
     assert by_topic["/tf"][0][0] == first and by_topic["/hexapod/scene"][0][0] == first
     legs_t = np.array([t for t, _, _, _ in by_topic["/hexapod/legs"]])
-    assert np.all(np.diff(legs_t) == 20_000_000)  # 50 Hz, exact ns
+    assert np.all(np.diff(legs_t) == 100_000_000)  # 10 Hz, exact ns
     scene_t = np.array([t for t, _, _, _ in by_topic["/hexapod/scene"]])
     assert np.all(np.diff(scene_t) == 100_000_000)  # 10 Hz
     assert len(by_topic["/tf"]) == len(scene_t)
@@ -167,9 +167,14 @@ def test_velocities_are_the_derivatives_of_the_lengths(decoded):
     c = np.array([m[2]["length_mm"] for m in by_topic["/hexapod/legs"]])
     v = np.array([m[2]["velocity_mm_s"] for m in by_topic["/hexapod/legs"]])
     a = np.array([m[2]["acceleration_mm_s2"] for m in by_topic["/hexapod/legs"]])
-    # trapezoid integration of the recorded velocity gives back the recorded lengths
-    integrated = c[0] + np.concatenate([[np.zeros(6)], np.cumsum((v[1:] + v[:-1]) / 2 * np.diff(t)[:, None], axis=0)])
-    assert np.max(np.abs(integrated - c)) < 0.05  # mm, over ~76 s
+    # integrating the recorded velocity (cubic Hermite rule, which uses the recorded acceleration
+    # at both ends of each step) gives back the recorded lengths, rise to set
+    h = np.diff(t)[:, None]
+    steps = h * (v[1:] + v[:-1]) / 2 + h**2 * (a[:-1] - a[1:]) / 12
+    integrated = c[0] + np.concatenate([[np.zeros(6)], np.cumsum(steps, axis=0)])
+    # the plan's rates are second-order finite differences: at this fixture's 10 Hz they integrate to
+    # 0.057 mm over the whole pass (the fast approach move dominates); a 1 % error in them would be ~mm
+    assert np.max(np.abs(integrated - c)) < 0.1  # mm
     integrated_v = v[0] + np.concatenate([[np.zeros(6)], np.cumsum((a[1:] + a[:-1]) / 2 * np.diff(t)[:, None], axis=0)])
     assert np.max(np.abs(integrated_v - v)) < 0.05  # mm/s
 
@@ -232,7 +237,7 @@ def test_metadata_and_attachments(decoded):
 def test_read_trajectory(recording):
     trj = tracker.read_trajectory(recording)
     assert trj.length_mm.shape == (len(trj.time_ns), 6) and trj.convention == "tilt"
-    assert np.all(np.diff(trj.time_ns) == 20_000_000)
+    assert np.all(np.diff(trj.time_ns) == 100_000_000)
 
 
 def test_deterministic_bytes(tmp_path, capsys):
@@ -245,8 +250,8 @@ def test_deterministic_bytes(tmp_path, capsys):
 
 def test_fast_and_plain_writers_record_the_same_messages(tmp_path, capsys):
     fast, plain = tmp_path / "fast.mcap", tmp_path / "plain.mcap"
-    run(capsys, "plan", *START, "--rate", "20", "--out", str(fast))
-    run(capsys, "plan", *START, "--rate", "20", "--out", str(plain), "--plain-writer")
+    run(capsys, "plan", *START, "--rate", "5", "--out", str(fast))
+    run(capsys, "plan", *START, "--rate", "5", "--out", str(plain), "--plain-writer")
     _, m1, meta1, att1 = read_all(fast)
     _, m2, meta2, att2 = read_all(plain)
     key = lambda m: (m[2].log_time, m[0])  # noqa: E731

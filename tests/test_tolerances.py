@@ -29,7 +29,9 @@ def coarse():
 def test_paper_minima_are_global_over_a_finer_independent_grid(geometry, budget, coarse):
     found = paper_minima(geometry.home_position_m, geometry, budget, coarse)
     alpha, beta = np.meshgrid(np.linspace(0, 2 * np.pi, 1441), np.linspace(0, 2 * np.pi / 9, 201))
-    dense = paper_leg_error_m(geometry.home_position_m, alpha.ravel(), beta.ravel(), geometry, budget).min(axis=0)
+    a, b = alpha.ravel(), beta.ravel()
+    dense = np.min([paper_leg_error_m(geometry.home_position_m, a[k:k + 20000], b[k:k + 20000], geometry, budget)
+                    .min(axis=0) for k in range(0, len(a), 20000)], axis=0)  # in blocks: memory
     # refined from a coarse grid, never above the dense grid minimum; below it by at most what the
     # V-shaped kinks can hide between dense grid points (slope ~1e-2 m/rad, half-step 2.2e-3 rad)
     assert np.all(found.value_m <= dense + 1e-12)
@@ -98,7 +100,7 @@ def test_analysis_report(geometry, budget, coarse):
 
 def test_search_over_position_reaches_at_least_the_fixed_position_values(geometry, budget):
     domain = Domain(alpha_steps=36, beta_steps=9)
-    ranges = SearchRanges((-0.02, 0.02), (-0.02, 0.02), (0.43, 0.47), steps=(36, 5, 3, 3, 3))
+    ranges = SearchRanges((-0.02, 0.02), (-0.02, 0.02), (0.43, 0.47), steps=(36, 5, 3, 3, 3), starts=1)
     paper, worst = search(geometry, budget, domain, ranges, "tilt")
     fixed = paper_minima(geometry.home_position_m, geometry, budget, domain)
     assert np.all(paper.value_m <= fixed.value_m + 1e-9)

@@ -21,6 +21,8 @@ def add_parser(verbs):
     for axis, default in (("x", "-0.05,0.05"), ("y", "-0.05,0.05"), ("z", "0.40,0.50")):
         tol.add_argument(f"--{axis}-range", metavar="MIN,MAX", default=default,
                          help=f"{axis} range in metres for --search (default {default})")
+    tol.add_argument("--search-grid", metavar="NA,NB,NX,NY,NZ", default="72,9,5,5,5",
+                     help="grid points along alpha, beta, x, y, z for --search (default 72,9,5,5,5)")
     tol.add_argument("--plot", metavar="FILE.png", help="write Figure 7 and the pointing/conditioning/joint maps")
     tol.add_argument("--pose", metavar="ALPHA_DEG,BETA_DEG",
                      help="validate one pose instead (a controller's POSVALID?): its limit flags and the margin to "
@@ -59,7 +61,10 @@ def run(args, out):
                 raise ConfigError(f"--{axis}-range: MIN must be <= MAX, got {low:g},{high:g}")
         if bounds[2][0] <= 0:
             raise ConfigError(f"--z-range: z must be > 0, got {bounds[2][0]:g}")
-        ranges = SearchRanges(*[tuple(b) for b in bounds])
+        grid = floats(args.search_grid, 5, "--search-grid")
+        if any(n < 1 or n != int(n) for n in grid) or grid[0] < 3:
+            raise ConfigError(f"--search-grid: needs five whole numbers >= 1 (alpha >= 3), got {args.search_grid!r}")
+        ranges = SearchRanges(*[tuple(b) for b in bounds], steps=tuple(int(n) for n in grid))
     if args.plot:
         check_output(args.plot)
     domain = Domain(beta_max, int(steps[0]), int(steps[1]))

@@ -297,6 +297,7 @@ class SearchRanges:
     y_m: tuple
     z_m: tuple
     steps: tuple = (72, 9, 5, 5, 5)  # grid points along alpha, beta, x, y, z
+    starts: int = 4  # Nelder-Mead runs per leg, from the best grid points
 
 
 def search(geometry, budget, domain, ranges, convention):
@@ -330,7 +331,7 @@ def search(geometry, budget, domain, ranges, convention):
         values = sign * evaluate(points)
         value_out, where = np.empty(6), np.empty((6, 5))
         for leg in range(6):
-            starts = np.argsort(values[:, leg])[:4]
+            starts = np.argsort(values[:, leg])[:ranges.starts]
             best, x = _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign, leg)
             value_out[leg], where[leg] = best * sign, x
         where[:, 0] %= 2.0 * math.pi
