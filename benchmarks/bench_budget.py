@@ -38,8 +38,15 @@ def main():
     from tracker.hexapod.envelopes import sensitivities
     from tracker.hexapod.kinematics import jacobian
     from tracker.plan.budget import geometry_generators, max_norm_over_box_sorted, sky_terms
-    from tracker.sky.earth import (EarthOrientationSettings, earth_orientation, load_ephemeris, mjd_of,
-                                   package_finals_path, read_finals, timescale_of)
+    from tracker.sky.earth import (
+        EarthOrientationSettings,
+        earth_orientation,
+        load_ephemeris,
+        mjd_of,
+        package_finals_path,
+        read_finals,
+        timescale_of,
+    )
     from tracker.sky.elements import shipped_sample
     from tracker.sky.orbit import Observation, Target, line_of_sight
     from tracker.sky.pointing import pointing

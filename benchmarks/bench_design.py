@@ -87,8 +87,16 @@ def parts():
     import numpy as np
 
     from tracker.hexapod.boresight import max_norm_over_box
-    from tracker.hexapod.design import (DesignSettings, Mount, Problem, Workspace, cone_grid, evaluate,
-                                        symmetry_sector_rad, zonotope_max_norm)
+    from tracker.hexapod.design import (
+        DesignSettings,
+        Mount,
+        Problem,
+        Workspace,
+        cone_grid,
+        evaluate,
+        symmetry_sector_rad,
+        zonotope_max_norm,
+    )
     from tracker.hexapod.platform import Hexapod
 
     rng = np.random.default_rng(1)

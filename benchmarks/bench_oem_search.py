@@ -79,15 +79,15 @@ def main():
     for n in (30, 3000):
         offsets = np.linspace(3600.0, 7200.0, n)
 
-        def exact():  # a fresh Time each call: Skyfield caches its matrices on the Time
+        def exact(offsets=offsets):  # a fresh Time each call: Skyfield caches its matrices on the Time
             t = times(ts, epoch, offsets)
             r, _ = oem.target.gcrs_state_m(t)
             return np.einsum("ijn,nj->ni", itrs.rotation_at(t), r)
 
         oem.target.search_itrs_m(times(ts, epoch, offsets))  # the nodes of this hour, once
         exact_s, _ = best(exact)
-        cheap_s, _ = best(lambda: oem.target.search_itrs_m(times(ts, epoch, offsets)))
-        tle_s, _ = best(lambda: search_elevation_deg(tle, epoch, np.linspace(3600.0, 7200.0, n)))
+        cheap_s, _ = best(lambda offsets=offsets: oem.target.search_itrs_m(times(ts, epoch, offsets)))
+        tle_s, _ = best(lambda n=n: search_elevation_deg(tle, epoch, np.linspace(3600.0, 7200.0, n)))
         print(f"  {n:5d} times: exact {exact_s * 1e3:7.2f} ms, search route {cheap_s * 1e3:6.2f} ms "
               f"({exact_s / cheap_s:4.1f}x); the TLE's whole search elevation {tle_s * 1e3:6.2f} ms")
 

@@ -86,8 +86,8 @@ def parts():
     """Per-message costs: json.dumps vs tracker.record.jsonlayout, mcap Writer vs the bulk writer, Skyfield vs Hermite."""
     import io
 
-    import numpy as np
     from mcap.writer import Writer
+    import numpy as np
 
     from tracker.record.bulkwriter import BulkWriter
     from tracker.record.channels import LEGS

@@ -23,6 +23,7 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's tracker, not the installed one
 from bench_plan import PASS, ROOT, import_list  # noqa: E402
+
 from scenario import write_scenario  # noqa: E402
 
 

@@ -129,10 +129,11 @@ class _Timed:
 
 def instrument_read():
     import tracker.cli.export as export
+    import tracker.record.export as exports
     import tracker.record.read as read
 
     wrap(read, "read_trajectory", "read_trajectory")
-    wrap(read, "write_csv", "write_csv")
+    wrap(exports, "write_setpoints", "write_setpoints")
     wrap(export, "run", "other")
 
 

@@ -10,7 +10,6 @@ from tracker.sky.synthetic import synthesize_tle
 UTC = dt.timezone.utc
 SAMPLE_EPOCH = dt.datetime(2026, 12, 14, tzinfo=UTC)
 # the shipped sample's first trackable pass (data/cubesat-350km.tle over config/default.toml)
-SAMPLE_PASS_RISE = dt.datetime(2026, 12, 14, 1, 39, 8, tzinfo=UTC)
 
 
 def element_set(altitude_km=350.0, inclination_deg=51.6, epoch=SAMPLE_EPOCH, raan_deg=324.0, arg_lat_deg=0.0,

@@ -17,18 +17,25 @@ import math
 import numpy as np
 import pytest
 
-from helpers import run, sample_element_set, tle_text
 from tracker.cli.config import load_config
 from tracker.constants import C_M_PER_S
 from tracker.hexapod.attitude import rotation_matrix
 from tracker.hexapod.geometry import base_joints_m, platform_joints_m
 from tracker.plan.budget import TERMS
 from tracker.plan.trajectory import plan_pass
-from tracker.sky.earth import EarthOrientation, EarthOrientationSettings, earth_orientation, load_ephemeris, timescale_of
+from tracker.sky.earth import (
+    EarthOrientation,
+    EarthOrientationSettings,
+    earth_orientation,
+    load_ephemeris,
+    timescale_of,
+)
 from tracker.sky.orbit import Observation, Target, sample_line_of_sight, times
 from tracker.sky.passes import first_trackable_pass
 from tracker.sky.pointing import pointing
 from tracker.sky.uncertainty import sigma_rtn_m
+
+from helpers import run, sample_element_set, tle_text
 
 START = dt.datetime(2026, 12, 14, tzinfo=dt.timezone.utc)
 
@@ -290,8 +297,9 @@ def test_orbit_uncertainty_history_through_the_plan_and_tle_accuracy(tmp_path, c
     assert code == 0, err
     b = json.loads(stdout)["pointing_budget"]
     assert "fitted to its own history (6 element sets" in b["orbit_source"]
-    import tracker
     from mcap.reader import make_reader
+
+    import tracker
 
     with open(tmp_path / "p.mcap", "rb") as f:
         m = [json.loads(x.data) for _, _, x in make_reader(f).iter_messages(topics=["/pointing/budget"])][0]

@@ -4,8 +4,8 @@ import datetime as dt
 import io
 import json
 
-import pytest
 from mcap.reader import make_reader
+import pytest
 
 from helpers import SAMPLE_EPOCH, run, tle_text
 

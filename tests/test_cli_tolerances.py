@@ -7,8 +7,6 @@ import pytest
 from helpers import run
 
 
-
-
 @pytest.fixture(scope="module")
 def report_json():
     # one full run on the shipped defaults, through the installed console script

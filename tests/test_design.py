@@ -7,15 +7,31 @@ import math
 import numpy as np
 import pytest
 
-from helpers import run
 from tracker.hexapod.attitude import Convention
-from tracker.hexapod.boresight import max_norm_over_box, worst_vertex_signs, _signs
-from tracker.hexapod.design import (Candidate, DesignSettings, Mount, PassDirections, Problem, Workspace, assess,
-                                    cone_grid, evaluate, margins, monte_carlo, objective, pass_stretches, search,
-                                    symmetry_sector_rad, zonotope_max_norm)
+from tracker.hexapod.boresight import _signs, max_norm_over_box, worst_vertex_signs
+from tracker.hexapod.design import (
+    Candidate,
+    DesignSettings,
+    Mount,
+    PassDirections,
+    Problem,
+    Workspace,
+    assess,
+    cone_grid,
+    evaluate,
+    margins,
+    monte_carlo,
+    objective,
+    pass_stretches,
+    search,
+    symmetry_sector_rad,
+    zonotope_max_norm,
+)
 from tracker.hexapod.geometry import PlatformGeometry
 from tracker.hexapod.platform import Hexapod
 from tracker.hexapod.validate import validate_poses
+
+from helpers import run
 
 START = ["--start", "2026-12-14T00:00:00Z"]
 # The layout of the probe: R_B 0.66 m, R_p 0.71 m, phi_B 10 deg, phi_p 40 deg, home at 0.9 m

@@ -14,18 +14,29 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from helpers import element_set, run, tle_text
 from test_orbit import _independent_enu
+
 from tracker.cli.config import load_config
 from tracker.exceptions import EarthOrientationError
 from tracker.linalg import angle_between_rad
-from tracker.sky.earth import (EarthOrientation, EarthOrientationSettings, Status,
-                               earth_orientation, finals_earth_orientation, load_ephemeris, mjd_of,
-                               package_finals_path, read_finals, timescale_of, utc_of_mjd)
+from tracker.sky.earth import (
+    EarthOrientation,
+    EarthOrientationSettings,
+    Status,
+    earth_orientation,
+    finals_earth_orientation,
+    load_ephemeris,
+    mjd_of,
+    package_finals_path,
+    read_finals,
+    timescale_of,
+    utc_of_mjd,
+)
 from tracker.sky.orbit import EARTH_ANGULAR_VELOCITY_RAD_S, Observation, Target, sample_line_of_sight
 from tracker.sky.station import azimuth_elevation_deg, itrs_from_geodetic_m
 from tracker.sky.uncertainty import earth_orientation_uncertainty, rotation_line_of_sight_rad
+
+from helpers import element_set, run, tle_text
 
 ARCSEC = math.pi / 180 / 3600
 PACKAGE_FILE, PACKAGE = package_finals_path()

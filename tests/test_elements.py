@@ -1,16 +1,26 @@
 import datetime as dt
 import json
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
-from helpers import SAMPLE_EPOCH, UTC, element_set, tle_text
-from tracker.sky.synthetic import synthesize_tle
-from tracker.sky.elements import (OrbitSettings, check_age, parse_elements, parse_tle, read_elements, select,
-                              tle_checksum, validate_tle_line)
 from tracker.exceptions import ElementsError
 from tracker.shipped import shipped_file
+from tracker.sky.elements import (
+    OrbitSettings,
+    check_age,
+    parse_elements,
+    parse_tle,
+    read_elements,
+    select,
+    tle_checksum,
+    validate_tle_line,
+)
+from tracker.sky.synthetic import synthesize_tle
+
+from helpers import SAMPLE_EPOCH, UTC, element_set, tle_text
 
 ISS_2008 = ("1 25544U 98067A   08264.51782528 -.00002182  00000-0 -11606-4 0  2927",
             "2 25544  51.6416 247.4627 0006703 130.5360 325.0288 15.72125391563537")
@@ -92,8 +102,8 @@ def test_a_single_changed_character_is_caught_or_harmless(line_index, column, ch
 
 
 def _omm_fields(e):
-    from sgp4.api import Satrec
     from sgp4 import exporter
+    from sgp4.api import Satrec
 
     sat = Satrec.twoline2rv(*e.tle)
     sat.intldesg = "26999A"  # synthetic sets have none; CelesTrak's OMM always has an OBJECT_ID

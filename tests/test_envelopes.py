@@ -3,11 +3,18 @@ import math
 import numpy as np
 import pytest
 
-from tracker.hexapod.envelopes import (ELEMENTS, envelopes_m, orientation_accuracy_rad, paper_element_errors,
-                               paper_leg_error_m, sensitivities, transmission_matrices)
+from tracker.hexapod.attitude import rotation_matrix
+from tracker.hexapod.envelopes import (
+    ELEMENTS,
+    envelopes_m,
+    orientation_accuracy_rad,
+    paper_element_errors,
+    paper_leg_error_m,
+    sensitivities,
+    transmission_matrices,
+)
 from tracker.hexapod.geometry import base_joints_m, platform_joints_m
 from tracker.hexapod.kinematics import leg_vectors_m
-from tracker.hexapod.attitude import rotation_matrix
 
 
 def test_eq23_orientation_accuracy():
@@ -63,7 +70,7 @@ def test_sensitivities_match_central_differences_of_exact_model(geometry, rng):
         sens, c = sensitivities(r, alpha, beta, convention, geometry)
         h = 1e-7
 
-        def lengths(dp):
+        def lengths(dp, convention=convention):
             dx, dy, dz, drb, drp, dth, det, da, db = dp
             q = rotation_matrix(alpha + da, beta + db, convention)
             b = base_joints_m(geometry.base_radius_m + drb, geometry.theta_rad + dth)

@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from helpers import run
+import tracker
 from tracker.hexapod.kinematics import leg_lengths_m
 from tracker.linalg import rot_x, rot_z
-import tracker
 from tracker.record.export import POSE_COLUMNS, PVT_COLUMNS, SETPOINT_COLUMNS, read_export, recorded_geometry
+
+from helpers import run
 
 
 def _rot_y(angle):

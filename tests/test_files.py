@@ -6,9 +6,10 @@ import threading
 
 import pytest
 
-from helpers import run, tle_text
 from tracker.exceptions import OutputError
 from tracker.files import check_output, output_file, write_output
+
+from helpers import run, tle_text
 
 
 def test_a_new_file_appears_whole(tmp_path):

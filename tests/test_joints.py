@@ -8,8 +8,15 @@ import pytest
 
 from tracker.hexapod.attitude import Convention, rotation_matrix
 from tracker.hexapod.geometry import PlatformGeometry
-from tracker.hexapod.joints import (PAIRS, JointAxis, cone_angles_rad, joint_spacing_m, joint_state, leg_distances_m,
-                                    segment_distance_m)
+from tracker.hexapod.joints import (
+    PAIRS,
+    JointAxis,
+    cone_angles_rad,
+    joint_spacing_m,
+    joint_state,
+    leg_distances_m,
+    segment_distance_m,
+)
 from tracker.hexapod.limits import Limits, Violation, joint_flags
 from tracker.hexapod.platform import Hexapod
 from tracker.hexapod.validate import validate_poses

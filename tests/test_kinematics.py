@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from tracker.exceptions import KinematicsError
-from tracker.linalg import rotation_from_vector
+from tracker.hexapod.attitude import direction_from_angles, rotation_matrix
 from tracker.hexapod.geometry import PlatformGeometry, joint_angles_rad
 from tracker.hexapod.kinematics import condition_number, forward_kinematics, jacobian, leg_lengths_m
-from tracker.hexapod.attitude import direction_from_angles, rotation_matrix
+from tracker.linalg import rotation_from_vector
 
 
 def test_joint_layout_uses_four_thirds_pi():

@@ -7,8 +7,17 @@ import numpy as np
 import pytest
 
 from tracker.exceptions import SettingError
-from tracker.hexapod.limits import (LEG_FLAGS, POSE_FLAGS, Limits, Violation, flag_names, leg_flags, pose_flags,
-                                    windows, within_limits)
+from tracker.hexapod.limits import (
+    LEG_FLAGS,
+    POSE_FLAGS,
+    Limits,
+    Violation,
+    flag_names,
+    leg_flags,
+    pose_flags,
+    windows,
+    within_limits,
+)
 from tracker.hexapod.platform import Hexapod
 from tracker.plan.violations import describe_violation, find_violations
 

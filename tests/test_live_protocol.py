@@ -2,18 +2,48 @@
 
 import string
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
 from tracker.exceptions import ConfigError, TrackerError
-from tracker.live.protocol import (COMMANDS, ERROR_CODES, LEGS, MAX_LINE_BYTES, MAX_TIME_NS, STATES, Command,
-                                   ControllerError, ProtocolError, RejectedError, SetpointsError, Setpoints, Status,
-                                   decode_line, format_address, format_command, format_error, format_hello,
-                                   format_hello_reply, format_level_reply, format_pong, format_setpoint,
-                                   format_setpoint_lines, format_status, parse_address, parse_command, parse_error,
-                                   parse_hello_reply, parse_level_reply, parse_ok, parse_pong, parse_setpoint,
-                                   parse_setpoint_lines, parse_status)
+from tracker.live.protocol import (
+    COMMANDS,
+    ERROR_CODES,
+    LEGS,
+    MAX_LINE_BYTES,
+    MAX_TIME_NS,
+    STATES,
+    Command,
+    ControllerError,
+    ProtocolError,
+    RejectedError,
+    Setpoints,
+    SetpointsError,
+    Status,
+    decode_line,
+    format_address,
+    format_command,
+    format_error,
+    format_hello,
+    format_hello_reply,
+    format_level_reply,
+    format_pong,
+    format_setpoint,
+    format_setpoint_lines,
+    format_status,
+    parse_address,
+    parse_command,
+    parse_error,
+    parse_hello_reply,
+    parse_level_reply,
+    parse_ok,
+    parse_pong,
+    parse_setpoint,
+    parse_setpoint_lines,
+    parse_status,
+)
 
 FAST = settings(max_examples=60, deadline=None)
 FEW = settings(max_examples=25, deadline=None)
@@ -43,10 +73,10 @@ def test_error_tree():
 @given(times, six, six)
 def test_setpoint_line_round_trip(time_ns, length_mm, velocity_mm_s):
     line = format_setpoint(time_ns, length_mm, velocity_mm_s)
-    t, l, v = parse_setpoint(line)
+    t, length, v = parse_setpoint(line)
     assert t == time_ns
-    assert l.tolist() == rounded(length_mm) and v.tolist() == rounded(velocity_mm_s)
-    assert format_setpoint(t, l, v) == line  # a fixed point after one rounding
+    assert length.tolist() == rounded(length_mm) and v.tolist() == rounded(velocity_mm_s)
+    assert format_setpoint(t, length, v) == line  # a fixed point after one rounding
 
 
 @FEW
@@ -59,7 +89,8 @@ def test_batch_formatting_is_the_line_formatting_vectorised(rows, t0, step):
                            for i in range(n))
     back = parse_setpoint_lines(text.splitlines())
     assert back.time_ns.tolist() == sp.time_ns.tolist()
-    assert np.array_equal(back.length_mm, np.round(sp.length_mm, 4) + 0.0)
+    # the reference rounding is the correctly rounded decimal one (np.round is not, for large values)
+    assert back.length_mm.tolist() == [rounded(r) for r in sp.length_mm]
     assert format_setpoint_lines(sp, 1, 3) == "".join(text.splitlines(keepends=True)[1:3])
 
 

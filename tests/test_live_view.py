@@ -7,10 +7,8 @@ import threading
 import time
 
 import pytest
-
-websockets = pytest.importorskip("websockets")
-from websockets.exceptions import ConnectionClosed, InvalidStatus  # noqa: E402
-from websockets.sync.client import connect  # noqa: E402
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+from websockets.sync.client import connect
 
 from tracker.exceptions import TrackerError  # noqa: E402
 from tracker.live.view import SUBPROTOCOLS, LiveView, parse_listen  # noqa: E402

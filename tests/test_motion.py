@@ -8,8 +8,17 @@ import pytest
 from tracker.hexapod.attitude import Convention, rotation_matrix
 from tracker.hexapod.kinematics import leg_lengths_m
 from tracker.hexapod.platform import Hexapod
-from tracker.plan.motion import (LIMIT_MARGIN, PHASES, AngleState, Phase, evaluate_quintic, move_duration_s,
-                                 park_state, quintic_coefficients, timeline)
+from tracker.plan.motion import (
+    LIMIT_MARGIN,
+    PHASES,
+    AngleState,
+    Phase,
+    evaluate_quintic,
+    move_duration_s,
+    park_state,
+    quintic_coefficients,
+    timeline,
+)
 
 HEXAPOD = Hexapod()
 RATE = 50.0
@@ -72,7 +81,10 @@ def test_park_is_upright_and_the_paper_convention_parks_at_the_nearest_turn():
     assert park_state(7.0, 0.5, Convention.PAPER).alpha_rad == pytest.approx(0.5 + 2 * math.pi)
 
 
-def _track(n=400, alpha0=3.0, beta0=math.radians(40.0)):
+BETA_40 = math.radians(40.0)
+
+
+def _track(n=400, alpha0=3.0, beta0=BETA_40):
     t = np.arange(n) / RATE
     return alpha0 + 0.002 * t, beta0 - 0.01 * t + 0.0001 * t**2
 

@@ -7,10 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from helpers import observation, sample_element_set
 from tracker.cli.config import load_config
 from tracker.linalg import mount_rotation
 from tracker.sky.station import Station
+
+from helpers import observation, sample_element_set
 
 UTC = dt.timezone.utc
 
@@ -46,9 +47,9 @@ def test_a_tilted_mount_leans_its_normal_towards_the_azimuth():
 
 def test_a_tilted_cone_brings_a_low_pass_into_the_workspace():
     from tracker.plan.trajectory import PlanSettings, plan_pass
+    from tracker.sky.orbit import sample_line_of_sight
     from tracker.sky.passes import find_passes
     from tracker.sky.pointing import pointing
-    from tracker.sky.orbit import sample_line_of_sight
     from tracker.sky.station import azimuth_elevation_deg
 
     config = load_config()

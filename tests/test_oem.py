@@ -21,17 +21,19 @@ import math
 import pathlib
 import re
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 from sgp4.api import WGS72, Satrec, jday
 from sgp4.exporter import export_tle
 from skyfield.api import EarthSatellite, load
 from skyfield.data import iers
 
 from tracker.exceptions import TrackerError
-from tracker.sky.oem import frames as oem_frames, interp as oem_interp
 from tracker.sky.oem import PSD_TOLERANCE, EphemerisError, read_oem
+from tracker.sky.oem import frames as oem_frames
+from tracker.sky.oem import interp as oem_interp
 from tracker.sky.oem.parse import COVARIANCE_KEYS, parse_epoch, parse_number
 
 DATA = pathlib.Path(__file__).parent / "data"
@@ -867,9 +869,15 @@ def test_windows_reproduce_polynomials(steps, degree, hermite, where, seed):
     value = lambda x: np.stack([p(x) for p in poly], -1)  # noqa: E731
     slope = lambda x: np.stack([p.deriv()(x) for p in poly], -1)  # noqa: E731
     r, v = oem_interp.interpolate(method, degree, nodes, value(nodes), slope(nodes), None, t)
-    assert np.allclose(r, value(t), rtol=0, atol=1e-8)
+    # rounding is amplified by the Lebesgue function of the window at t (large when t sits in a gap
+    # far from most nodes, e.g. ten 1 s steps then a 42 s one); squared for Hermite's doubled nodes
+    window = nodes[start:start + size]
+    lebesgue = sum(abs(np.prod([(t[0] - window[k]) / (window[j] - window[k]) for k in range(size) if k != j]))
+                   for j in range(size))
+    amplification = max(1.0, lebesgue ** (2 if hermite else 1) * 1e-5)
+    assert np.allclose(r, value(t), rtol=0, atol=1e-8 * amplification)
     if method == "HERMITE" or degree > 0:
-        assert np.allclose(v, slope(t), rtol=0, atol=1e-8 * (1 + 1e3 / scale))
+        assert np.allclose(v, slope(t), rtol=0, atol=1e-8 * (1 + 1e3 / scale) * amplification)
 
 
 def test_psd_tolerance_is_stated():

@@ -12,11 +12,10 @@ import json
 import math
 from pathlib import Path
 
+from mcap.reader import make_reader
 import numpy as np
 import pytest
-from mcap.reader import make_reader
 
-from helpers import SAMPLE_EPOCH, run
 from tracker.cli.config import load_config
 from tracker.sky.earth import earth_orientation, load_ephemeris
 from tracker.sky.elements import shipped_sample
@@ -24,6 +23,8 @@ from tracker.sky.ephemeris import EDGE_MARGIN_S, EphemerisTarget, read_ephemeris
 from tracker.sky.orbit import Observation, Target, times, topocentric_enu_m
 from tracker.sky.passes import find_passes, search_elevation_deg
 from tracker.sky.station import azimuth_elevation_deg
+
+from helpers import SAMPLE_EPOCH, run
 
 START = ["--start", "2026-12-14T00:00:00Z"]
 STEP_S = 60.0

@@ -8,14 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import SAMPLE_EPOCH, UTC, element_set
 from tracker.cli.config import load_config
-from tracker.linalg import angle_between_rad
-from tracker.linalg import hermite, knot_derivatives
+from tracker.linalg import angle_between_rad, hermite, knot_derivatives
 from tracker.sky.earth import builtin_earth_orientation, finals_earth_orientation, load_ephemeris
 from tracker.sky.orbit import Observation, Target, line_of_sight, sample_line_of_sight, times
 from tracker.sky.pointing import pointing
 from tracker.sky.station import azimuth_elevation_deg
+
+from helpers import SAMPLE_EPOCH, UTC, element_set
+
 
 def _obs(target, station, earth, ephemeris):
     return Observation(target, station, earth, ephemeris)

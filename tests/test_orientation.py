@@ -1,9 +1,16 @@
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
-from tracker.hexapod.attitude import (Convention, angles_from_direction, direction_from_angles, rotation_derivatives,
-                                 rotation_matrix, yaw_rad)
+from tracker.hexapod.attitude import (
+    Convention,
+    angles_from_direction,
+    direction_from_angles,
+    rotation_derivatives,
+    rotation_matrix,
+    yaw_rad,
+)
 from tracker.linalg import rot_z
 
 CONVENTIONS = list(Convention)

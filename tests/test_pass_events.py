@@ -8,8 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import (SAMPLE_EPOCH, UTC, brute_force_passes, element_set, exact_elevation_deg, observation, run,
-                     sample_element_set)
 from tracker.cli.config import load_config
 from tracker.exceptions import PassError
 from tracker.sky.earth import finals_earth_orientation
@@ -17,6 +15,17 @@ from tracker.sky.orbit import times, topocentric_enu_m
 from tracker.sky.passes import SEARCH_STEP_S, TIME_TOLERANCE_S, find_passes, pass_events, search_elevation_deg
 from tracker.sky.station import azimuth_elevation_deg
 from tracker.timeutil import UNIX_EPOCH
+
+from helpers import (
+    SAMPLE_EPOCH,
+    UTC,
+    brute_force_passes,
+    element_set,
+    exact_elevation_deg,
+    observation,
+    run,
+    sample_element_set,
+)
 
 FINALS = Path(__file__).parent / "data" / "finals2000A-2025-05-06.all"
 DAY = dt.timedelta(days=1)

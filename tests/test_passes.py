@@ -6,12 +6,13 @@ import json
 import numpy as np
 import pytest
 
-from helpers import SAMPLE_EPOCH, brute_force_passes, observation, run, sample_element_set, tle_text
 from tracker.cli.config import load_config
 from tracker.shipped import shipped_file
 from tracker.sky.orbit import sample_line_of_sight
 from tracker.sky.passes import find_passes
 from tracker.sky.pointing import pointing
+
+from helpers import SAMPLE_EPOCH, brute_force_passes, observation, run, sample_element_set, tle_text
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,7 @@ def test_all_satellites_of_a_file_by_default(capsys):
     (lambda d: (d / "bad.tle").write_text(tle_text().replace(tle_text().splitlines()[1],
                                                                 tle_text().splitlines()[1][:-1] + "0")),
      ["--tle", "{d}/bad.tle"], "bad.tle:2: TLE line 1 checksum is 0"),
-    (lambda d: (d / "short.tle").write_text("\n".join(l[:50] for l in tle_text().splitlines())),
+    (lambda d: (d / "short.tle").write_text("\n".join(line[:50] for line in tle_text().splitlines())),
      ["--tle", "{d}/short.tle"], "short.tle:2: TLE line 1 has 50 characters, expected 69"),
     (lambda d: None, ["--satellite", "HUBBLE"], "no satellite 'HUBBLE'"),
     (lambda d: (d / "site.toml").write_text("[station]\nlatitude_deg = 31.0\nheight_m = 1.0\n"),

@@ -5,13 +5,14 @@ import json
 import math
 
 import jsonschema
+from mcap.reader import make_reader
 import numpy as np
 import pytest
-from mcap.reader import make_reader
+
+import tracker
+from tracker.cli.main import main
 
 from helpers import run, tle_text
-from tracker.cli.main import main
-import tracker
 
 START = ["--start", "2026-12-14T00:00:00Z"]
 TOPICS = {
@@ -75,7 +76,7 @@ def test_channels_schemas_and_encodings(decoded):
 
 def test_every_message_validates_against_its_schema(decoded):
     summary, by_topic, _, _ = decoded
-    for topic, messages in by_topic.items():
+    for messages in by_topic.values():
         schema = json.loads(messages[0][3].data)
         validator = jsonschema.validators.validator_for(schema)(schema)
         stride = 1 if len(messages) < 500 else 7  # every 7th message of the big channels keeps this quick
@@ -386,10 +387,11 @@ def test_accelerations_do_not_depend_on_the_rate():
     50 Hz and at 1 kHz must give the same accelerations, and no jumps beyond the C1 Hermite knots'."""
     from dataclasses import replace
 
-    from helpers import observation, sample_element_set
     from tracker.cli.config import load_config
     from tracker.plan.trajectory import plan_pass
     from tracker.sky.passes import first_trackable_pass
+
+    from helpers import observation, sample_element_set
 
     config = load_config()
     obs = observation(sample_element_set(), config.station)

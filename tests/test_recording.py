@@ -2,25 +2,25 @@
 writer against mcap's own Writer and reader, the fixed-layout JSON both ways, and the fast reader
 against the plain one and against files of other tools."""
 
-import csv
 import dataclasses
 import io
 import json
 import struct
 import zlib
 
-import numpy as np
-import pytest
 from mcap.reader import make_reader
 from mcap.records import Channel, DataEnd, Message, Schema
 from mcap.stream_reader import StreamReader
+import numpy as np
+import pytest
 
-from helpers import run
 import tracker
 from tracker.record import foxglove
 from tracker.record.bulkwriter import BulkWriter
 from tracker.record.jsonlayout import Field, Layout, RowTemplate
-from tracker.record.read import LEG_MEMBERS, iso_ns, read_trajectory, resample, write_csv
+from tracker.record.read import LEG_MEMBERS, read_trajectory
+
+from helpers import run
 
 START = ["--start", "2026-12-14T00:00:00Z"]
 
@@ -136,7 +136,7 @@ def _write_both(rng, tmp_path):
         writer = Writer(stream, chunk_size=1 << 20, compression=CompressionType.ZSTD, enable_data_crcs=True)
         writer.start("", "test")
         schema = writer.register_schema("s", "jsonschema", b"{}")
-        for channel, topic in topics.items():
+        for topic in topics.values():
             writer.register_channel(topic, "json", schema, {"k": topic})
         writer.add_metadata("meta", {"a": "1", "b": "two"})
         writer.add_attachment(3, 5, "a.txt", "text/plain", b"attached")
@@ -405,33 +405,6 @@ def test_members_missing_are_an_error_not_a_traceback(recording, tmp_path):
     for fast in (True, False):
         with pytest.raises(RecordingError, match="'flags'"):
             read_trajectory(broken, fast=fast)
-
-
-def _csv_reference(trajectory, path, rate_hz=None):
-    """The straightforward CSV: csv.writer, iso_ns and f-strings row by row."""
-    if rate_hz is None:
-        time_ns, length, velocity = trajectory.time_ns, trajectory.length_mm, trajectory.velocity_mm_s
-    else:
-        time_ns, length, velocity = resample(trajectory, rate_hz)
-    t0 = int(time_ns[0])
-    with open(path, "w", newline="", encoding="utf-8") as f:
-        out = csv.writer(f)
-        out.writerow(["utc", "t_s"] + [f"length_mm_{i}" for i in range(1, 7)] +
-                     [f"velocity_mm_s_{i}" for i in range(1, 7)])
-        for ns, c, v in zip(time_ns.tolist(), np.round(length, 4).tolist(), np.round(velocity, 4).tolist()):
-            out.writerow([iso_ns(ns), f"{(ns - t0) / 1e9:.9f}"] + [f"{x:.4f}" for x in c] + [f"{x:.4f}" for x in v])
-
-
-def test_csv_is_what_csv_writer_writes(recording, tmp_path):
-    trajectory = read_trajectory(recording)
-    velocity = trajectory.velocity_mm_s.copy()
-    velocity[0, :3] = [-0.00001, -0.0, 0.00004]  # rounds to -0.0000, -0.0000, 0.0000
-    trajectory = dataclasses.replace(trajectory, velocity_mm_s=velocity)
-    for rate in (None, 200.0, 7.3):
-        write_csv(trajectory, tmp_path / "fast.csv", rate)
-        _csv_reference(trajectory, tmp_path / "plain.csv", rate)
-        assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "plain.csv").read_bytes()
-    assert b"-0.0000" in (tmp_path / "fast.csv").read_bytes()
 
 
 def test_export_reads_the_new_recording(recording, tmp_path, capsys):

@@ -3,13 +3,20 @@ import itertools
 import numpy as np
 import pytest
 
-from tracker.hexapod.envelopes import paper_leg_error_m, envelopes_m
-from tracker.hexapod.kinematics import forward_kinematics, leg_lengths_m
 from tracker.hexapod.attitude import rotation_matrix
 from tracker.hexapod.boresight import max_norm_over_box, pointing_generators, worst_pointing_error_rad
+from tracker.hexapod.envelopes import envelopes_m, paper_leg_error_m
+from tracker.hexapod.kinematics import forward_kinematics, leg_lengths_m
+from tracker.hexapod.tolerances import (
+    Domain,
+    SearchRanges,
+    analyse,
+    envelope_maxima,
+    paper_minima,
+    search,
+    security_factor,
+)
 from tracker.linalg import angle_between_rad
-from tracker.hexapod.tolerances import (Domain, SearchRanges, analyse, envelope_maxima, paper_minima, search,
-                                security_factor)
 
 
 def test_zonotope_maximum_equals_brute_force_over_vertices(rng):

@@ -13,12 +13,20 @@ import pytest
 from sgp4.api import WGS72, Satrec
 
 from tracker.exceptions import ConfigError, SettingError, TrackerError
-from tracker.sky.tle_history import (DEFAULT_BIN_EDGES_DAYS, consistency_samples, fit_history,
-                                     fit_samples)
-from tracker.sky.uncertainty import (DEFAULT_MODEL, LOW_LEO_SOLAR_MAX_MODEL, OrbitUncertaintyError,
-                                     OrbitUncertaintyModel, inertial_to_rtn, line_of_sight_jacobian,
-                                     line_of_sight_uncertainty, line_of_sight_uncertainty_for_age, rtn_basis,
-                                     rtn_covariance_to_inertial, sigma_rtn_m)
+from tracker.sky.tle_history import DEFAULT_BIN_EDGES_DAYS, consistency_samples, fit_history, fit_samples
+from tracker.sky.uncertainty import (
+    DEFAULT_MODEL,
+    LOW_LEO_SOLAR_MAX_MODEL,
+    OrbitUncertaintyError,
+    OrbitUncertaintyModel,
+    inertial_to_rtn,
+    line_of_sight_jacobian,
+    line_of_sight_uncertainty,
+    line_of_sight_uncertainty_for_age,
+    rtn_basis,
+    rtn_covariance_to_inertial,
+    sigma_rtn_m,
+)
 
 MU_M3_S2 = 3.986004418e14
 EARTH_RADIUS_M = 6_378_137.0

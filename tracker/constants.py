@@ -11,10 +11,6 @@ WGS84_INV_F = 298.257223563
 # WGS-72 constants used by SGP4 (Vallado et al. 2006, "Revisiting Spacetrack Report #3", AIAA 2006-6753)
 WGS72_MU_KM3_S2 = 398_600.8
 WGS72_RE_KM = 6378.135
-WGS72_J2 = 0.001082616
-
-SECONDS_PER_DAY = 86_400.0
-TAU = 2.0 * math.pi
 
 # Paper, Section 3: the tilt limit beta_max = 2*pi/9 (40 deg), "established by ITU for optic links".
 PAPER_BETA_MAX_RAD = 2.0 * math.pi / 9.0

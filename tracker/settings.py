@@ -30,7 +30,6 @@ from dataclasses import MISSING, dataclass, field, fields
 import enum
 import math
 from pathlib import Path
-from typing import Optional
 
 from tracker.exceptions import SettingError
 
@@ -50,11 +49,11 @@ class Spec:
     key: str
     kind: object  # float, int, bool, str, Path, an enum class, or a settings dataclass
     scale: float = 1.0  # field value = key value * scale
-    low: Optional[float] = None
-    high: Optional[float] = None
+    low: float | None = None
+    high: float | None = None
     open_low: bool = False
     open_high: bool = False
-    count: Optional[int] = None  # a list of this many numbers
+    count: int | None = None  # a list of this many numbers
     optional: bool = False  # None allowed (the key may be absent or empty)
     deprecated: tuple = ()  # old key names still accepted, with a warning
     doc: str = ""

@@ -4,8 +4,19 @@ within every limit, prove it, and write it as a configuration the other commands
 import math
 
 from tracker.cli import common
-from tracker.cli.common import (Progress, add_common, add_sky_options, chosen_sets, element_sets, floats, load,
-                                observations, requested_start, warn, with_station)
+from tracker.cli.common import (
+    Progress,
+    add_common,
+    add_sky_options,
+    chosen_sets,
+    element_sets,
+    floats,
+    load,
+    observations,
+    requested_start,
+    warn,
+    with_station,
+)
 from tracker.exceptions import ConfigError, PassError, SettingError
 
 #: option -> (variable, display unit, scale from the unit to SI)
@@ -166,7 +177,8 @@ def run(args, out):
 
     from tracker.cli.render import design_document, design_text, dumps
     from tracker.files import check_output, output_file
-    from tracker.hexapod.design import GEOMETRY_VARIABLES, Mount, Problem, Workspace, run as run_design
+    from tracker.hexapod.design import GEOMETRY_VARIABLES, Mount, Problem, Workspace
+    from tracker.hexapod.design import run as run_design
 
     config = with_station(args, load(args))
     limits = config.limits

@@ -3,8 +3,17 @@
 from dataclasses import replace
 
 from tracker.cli import common
-from tracker.cli.common import (add_common, add_sky_options, chosen_sets, element_sets, load, observations,
-                                requested_start, warn, with_station)
+from tracker.cli.common import (
+    add_common,
+    add_sky_options,
+    chosen_sets,
+    element_sets,
+    load,
+    observations,
+    requested_start,
+    warn,
+    with_station,
+)
 from tracker.exceptions import ConfigError, PassError, SettingError
 
 

@@ -5,8 +5,19 @@ from dataclasses import dataclass
 import os
 
 from tracker.cli import common
-from tracker.cli.common import (Progress, add_common, add_sky_options, chosen_sets, element_sets, load,
-                                observations, orbit_inputs, requested_start, warn, with_station)
+from tracker.cli.common import (
+    Progress,
+    add_common,
+    add_sky_options,
+    chosen_sets,
+    element_sets,
+    load,
+    observations,
+    orbit_inputs,
+    requested_start,
+    warn,
+    with_station,
+)
 from tracker.exceptions import ConfigError, SettingError
 
 

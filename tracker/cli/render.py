@@ -3,9 +3,9 @@
 import json
 import math
 
-from tracker.timeutil import iso_utc
-
 import numpy as np
+
+from tracker.timeutil import iso_utc
 
 
 def dumps(document):

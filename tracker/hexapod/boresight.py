@@ -9,10 +9,10 @@ turn is the farthest vertex of a planar zonotope, found exactly by :func:`max_no
 
 import numpy as np
 
-from tracker.hexapod.envelopes import sensitivities
-from tracker.linalg import perpendicular_basis
-from tracker.hexapod.kinematics import jacobian
 from tracker.hexapod.attitude import rotation_matrix
+from tracker.hexapod.envelopes import sensitivities
+from tracker.hexapod.kinematics import jacobian
+from tracker.linalg import perpendicular_basis
 
 
 def _signs(k):

@@ -42,14 +42,12 @@ Pure: no I/O, no printing; deterministic for a seed.
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Optional
 
 import numpy as np
 
 from tracker.exceptions import SettingError
 from tracker.hexapod.attitude import Convention, angles_from_direction, rotation_matrix
-from tracker.hexapod.boresight import (boresight_rows, max_norm_over_box, pointing_generators,
-                                       worst_vertex_signs)
+from tracker.hexapod.boresight import boresight_rows, max_norm_over_box, pointing_generators, worst_vertex_signs
 from tracker.hexapod.geometry import PlatformGeometry
 from tracker.hexapod.joints import joint_spacing_m, joint_state
 from tracker.hexapod.kinematics import condition_number, forward_kinematics, jacobian_from_legs, leg_lengths_m
@@ -136,7 +134,7 @@ class DesignSettings:
         for name in ("search_grid", "verify_grid"):
             object.__setattr__(self, name, tuple(int(v) if float(v) == int(v) else v for v in getattr(self, name)))
         check(self)
-        for variable, (name, unit, scale) in VARIABLES.items():
+        for name, unit, scale in VARIABLES.values():
             low, high = getattr(self, name)
             if not low <= high:
                 key = _key(name)
@@ -766,13 +764,13 @@ class Assessment:
     max_platform_joint_rad: float
     min_leg_clearance_m: float  # surface to surface
     min_platform_joint_height_m: float
-    max_speed_m_s: Optional[float]
-    max_acceleration_m_s2: Optional[float]
+    max_speed_m_s: float | None
+    max_acceleration_m_s2: float | None
     coverage: float  # fraction of the passes' time inside the cone (1 for the cone)
     margins: dict  # limit -> signed SI margin
     relative_margins: dict
     violated: tuple  # hard limits violated
-    maps: Optional[dict] = None  # name -> (beta_steps, alpha_steps) over the cone grid
+    maps: dict | None = None  # name -> (beta_steps, alpha_steps) over the cone grid
     tracks: tuple = ()  # (alpha, beta) of each pass stretch inside the cone
 
 

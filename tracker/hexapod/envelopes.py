@@ -14,14 +14,13 @@ Three numbers per leg and per pose, all in metres (ERRATA 8):
 
 from dataclasses import dataclass
 import math
-from typing import Optional
 
 import numpy as np
 
 from tracker.constants import PAPER_DIVERGENCE_RAD
+from tracker.hexapod.attitude import Convention, rotation_derivatives, rotation_matrix
 from tracker.hexapod.geometry import PlatformGeometry
 from tracker.settings import check, setting
-from tracker.hexapod.attitude import Convention, rotation_derivatives, rotation_matrix
 
 #: Names of the independent parameters, in the order of the last axis of :func:`sensitivities`.
 PARAMETERS = ("x", "y", "z", "R_B", "R_p", "theta", "eta", "alpha", "beta")
@@ -58,19 +57,19 @@ class ErrorBudget:
     accuracy d_alpha = d_beta is eq. (23) of the divergence, unless ``orientation_override_rad`` is given.
     """
 
-    position_m: Optional[tuple] = setting(None, key="position_mm", scale=MM, count=3, low=0.0, optional=True,
+    position_m: tuple | None = setting(None, key="position_mm", scale=MM, count=3, low=0.0, optional=True,
                                           doc="dx, dy, dz of the platform centre")
-    base_radius_m: Optional[float] = setting(None, key="base_radius_mm", scale=MM, low=0.0, optional=True,
+    base_radius_m: float | None = setting(None, key="base_radius_mm", scale=MM, low=0.0, optional=True,
                                              doc="dR_B")
-    platform_radius_m: Optional[float] = setting(None, key="platform_radius_mm", scale=MM, low=0.0, optional=True,
+    platform_radius_m: float | None = setting(None, key="platform_radius_mm", scale=MM, low=0.0, optional=True,
                                                  doc="dR_p")
-    theta_rad: Optional[tuple] = setting(None, key="base_joint_angle_mrad", scale=MRAD, count=6, low=0.0,
+    theta_rad: tuple | None = setting(None, key="base_joint_angle_mrad", scale=MRAD, count=6, low=0.0,
                                          optional=True, doc="d theta_i, leg 1 first")
-    eta_rad: Optional[tuple] = setting(None, key="platform_joint_angle_mrad", scale=MRAD, count=6, low=0.0,
+    eta_rad: tuple | None = setting(None, key="platform_joint_angle_mrad", scale=MRAD, count=6, low=0.0,
                                        optional=True, doc="d eta_i, leg 1 first")
     divergence_rad: float = setting(PAPER_DIVERGENCE_RAD, key="divergence_mrad", scale=MRAD, low=0.0,
                                     open_low=True, high=1000.0, doc="gamma of eq. (22)")
-    orientation_override_rad: Optional[float] = setting(None, key="orientation_mrad", scale=MRAD, low=0.0,
+    orientation_override_rad: float | None = setting(None, key="orientation_mrad", scale=MRAD, low=0.0,
                                                         open_low=True, optional=True,
                                                         doc="d_alpha = d_beta instead of eq. (23)")
 
@@ -105,9 +104,10 @@ class ErrorBudget:
         out[:, 7:9] = self.orientation_rad
         return out
 
-    def geometric_tolerances(self):
-        """Return the tolerances of the geometry alone ``(R_B, R_p, theta_i, eta_i)``, ``(6, 4)``."""
-        return self.parameter_tolerances()[:, 3:7]
+
+
+#: the paper's geometry, the default of the functions below (frozen, so safe to share)
+PAPER_GEOMETRY = PlatformGeometry()
 
 
 def _pose_arrays(position_m, alpha_rad, beta_rad):
@@ -118,7 +118,7 @@ def _pose_arrays(position_m, alpha_rad, beta_rad):
     return position, alpha, beta
 
 
-def sensitivities(position_m, alpha_rad, beta_rad, convention, geometry=PlatformGeometry()):
+def sensitivities(position_m, alpha_rad, beta_rad, convention, geometry=PAPER_GEOMETRY):
     """Return ``dc_i/dp_j`` for every leg and parameter, shape ``(N, 6, 9)``, and ``c`` ``(N, 6)``.
 
     The exact first derivatives of eq. (10) with respect to the parameters of :data:`PARAMETERS`
@@ -173,7 +173,7 @@ def envelopes_m(position_m, alpha_rad, beta_rad, convention, geometry, budget):
     return c, envelope_worst_m(sens, budget), envelope_rss_m(sens, budget)
 
 
-def transmission_matrices(rotation, geometry=PlatformGeometry()):
+def transmission_matrices(rotation, geometry=PAPER_GEOMETRY):
     """Return the error transmission matrices M_i, eq. (18) corrected by ERRATA 2, ``(N, 6, 3, 13)``.
 
     ``M_i[k, e] = d(U_i, V_i, W_i)_k / dE_e`` for the thirteen elements of eq. (17), in the order of

@@ -63,7 +63,7 @@ def _closest_parameters(a, b, c, e, f):
         below, above = t < 0.0, t > 1.0
         np.clip(t, 0.0, 1.0, out=t)
         positive = a > tiny
-        for mask, numerator in ((below, None), (above, None)):
+        for mask in (below, above):
             if mask.any():
                 where = mask & positive
                 value = -c[where] if mask is below else b[where] - c[where]

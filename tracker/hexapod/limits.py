@@ -51,7 +51,6 @@ class Violation(enum.IntFlag):
 JOINT_FLAGS = Violation.BASE_JOINT | Violation.PLATFORM_JOINT | Violation.COLLISION | Violation.BASE_CLEARANCE
 LEG_FLAGS = Violation.STROKE | Violation.SPEED | Violation.ACCELERATION | JOINT_FLAGS
 POSE_FLAGS = Violation.TILT | Violation.SINGULAR | Violation.POINTING
-WARNING_FLAGS = Violation.SUN
 
 
 MM = 1e-3

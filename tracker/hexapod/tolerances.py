@@ -16,14 +16,13 @@ Two analyses over ``alpha in [0, 2 pi)``, ``beta in [0, beta_max]`` at a fixed p
 
 from dataclasses import dataclass, replace
 import math
-from typing import Optional
 
 import numpy as np
 
-from tracker.hexapod.envelopes import envelopes_m, paper_leg_error_m
-from tracker.hexapod.kinematics import condition_number
 from tracker.hexapod.attitude import Convention
 from tracker.hexapod.boresight import worst_pointing_error_rad
+from tracker.hexapod.envelopes import envelopes_m, paper_leg_error_m
+from tracker.hexapod.kinematics import condition_number
 from tracker.hexapod.platform import Hexapod
 
 
@@ -210,8 +209,8 @@ class Conditioning:
 
 def conditioning(position_m, geometry, domain, convention, threshold):
     """Return the :class:`Conditioning` of the Jacobian over the domain grid."""
-    from tracker.hexapod.kinematics import jacobian
     from tracker.hexapod.attitude import rotation_matrix
+    from tracker.hexapod.kinematics import jacobian
 
     alpha, beta = domain.grid()
     a, b = alpha.ravel(), beta.ravel()
@@ -353,8 +352,8 @@ class ToleranceReport:
     pointing: tuple  # of PointingAnalysis, one per actuator tolerance
     conditioning: Conditioning
     paper_map_m: np.ndarray  # (beta_steps, alpha_steps, 6): Figure 7
-    search: Optional[tuple] = None  # (paper_min, worst_max) over the 5-D box, when asked
-    limits: Optional[LimitsAnalysis] = None  # the static limits over the domain, when the limits are given
+    search: tuple | None = None  # (paper_min, worst_max) over the 5-D box, when asked
+    limits: LimitsAnalysis | None = None  # the static limits over the domain, when the limits are given
 
 
 def analyse(geometry, budget, domain, convention, position_m, actuator_tolerances_m, condition_max,

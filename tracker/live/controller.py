@@ -21,9 +21,24 @@ import numpy as np
 
 from tracker.exceptions import ConfigError
 from tracker.live.actuators import NS_PER_S, Actuators, hermite_length_mm
-from tracker.live.protocol import (FAULT_LIMIT, FAULT_WATCHDOG, LEGS, PROTOCOL_NAME, VERSION, ProtocolError, Status,
-                       decode_line, format_error, format_hello_reply, format_level_reply, format_ok, format_pong,
-                       format_status, parse_command, parse_setpoint)
+from tracker.live.protocol import (
+    FAULT_LIMIT,
+    FAULT_WATCHDOG,
+    LEGS,
+    PROTOCOL_NAME,
+    VERSION,
+    ProtocolError,
+    Status,
+    decode_line,
+    format_error,
+    format_hello_reply,
+    format_level_reply,
+    format_ok,
+    format_pong,
+    format_status,
+    parse_command,
+    parse_setpoint,
+)
 
 
 @dataclass

@@ -9,9 +9,23 @@ the plain ``ControllerError`` for a name that does not resolve or a refused conn
 import socket
 import time
 
-from tracker.live.protocol import (MAX_LINE_BYTES, ConnectionLost, ControllerError, ProtocolError, RejectedError, ReplyTimeout,
-                       decode_line, format_address, format_command, format_hello, parse_hello_reply,
-                       parse_level_reply, parse_ok, parse_pong, parse_status)
+from tracker.live.protocol import (
+    MAX_LINE_BYTES,
+    ConnectionLost,
+    ControllerError,
+    ProtocolError,
+    RejectedError,
+    ReplyTimeout,
+    decode_line,
+    format_address,
+    format_command,
+    format_hello,
+    parse_hello_reply,
+    parse_level_reply,
+    parse_ok,
+    parse_pong,
+    parse_status,
+)
 
 
 class Link:

@@ -395,11 +395,11 @@ def parse_setpoint_lines(lines):
     times, lengths, velocities = [], [], []
     for i, line in enumerate(lines):
         try:
-            t, l, v = parse_setpoint(line.rstrip("\r\n"))
+            t, length, v = parse_setpoint(line.rstrip("\r\n"))
         except ProtocolError as exc:
             raise ProtocolError(f"line {i + 1}: {exc}") from None
         times.append(t)
-        lengths.append(l)
+        lengths.append(length)
         velocities.append(v)
     steps = np.diff(np.array(times, dtype=np.int64))
     if (steps <= 0).any():

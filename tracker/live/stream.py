@@ -44,8 +44,17 @@ import numpy as np
 
 from tracker.exceptions import ConfigError
 from tracker.live.link import Link
-from tracker.live.protocol import (DEFAULT_PORT, ConnectionLost, ControllerError, ProtocolError, RejectedError, ReplyTimeout,
-                       Setpoints, Status, format_setpoint_lines)
+from tracker.live.protocol import (
+    DEFAULT_PORT,
+    ConnectionLost,
+    ControllerError,
+    ProtocolError,
+    RejectedError,
+    ReplyTimeout,
+    Setpoints,
+    Status,
+    format_setpoint_lines,
+)
 
 EXIT_STATUS = {"done": 0, "fault": 1, "error": 1, "lost": 1, "interrupted": 130}
 PINGS = 5

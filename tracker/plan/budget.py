@@ -158,8 +158,12 @@ def sky_terms(line_of_sight, pointing_, station, pointing_settings, orbit_model,
     from tracker.sky.orbit import EARTH_ANGULAR_VELOCITY_RAD_S
     from tracker.sky.pointing import refraction_uncertainty_rad
     from tracker.sky.station import itrs_from_geodetic_m
-    from tracker.sky.uncertainty import (earth_orientation_uncertainty, line_of_sight_uncertainty,
-                                         rtn_covariance_to_inertial, sigma_rtn_m)
+    from tracker.sky.uncertainty import (
+        earth_orientation_uncertainty,
+        line_of_sight_uncertainty,
+        rtn_covariance_to_inertial,
+        sigma_rtn_m,
+    )
 
     g, p = line_of_sight, pointing_
     enu_from_itrs = station.enu_from_itrs()

@@ -26,8 +26,8 @@ from tracker.hexapod.joints import joint_state
 from tracker.hexapod.kinematics import condition_number, jacobian_from_legs
 from tracker.hexapod.limits import Violation, joint_flags, leg_flags, pose_flags, within_limits
 from tracker.linalg import angle_between_rad
-from tracker.plan.motion import PHASES, Phase, timeline
 from tracker.plan.budget import concatenate, hexapod_geometry_error_rad, sky_terms
+from tracker.plan.motion import PHASES, Phase, timeline
 from tracker.plan.violations import find_violations
 from tracker.settings import check, setting
 from tracker.sky.orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_line_of_sight, sample_line_of_sight

@@ -87,15 +87,6 @@ def _write_numbers(target, scaled, decimals, negative=None):
         position -= 1
 
 
-def _number_block(scaled, decimals, width, negative=None):
-    """Return ``(N, k * (width + 1) - 1)`` bytes: the values as fixed-point numbers joined by commas
-    (see :func:`_write_numbers`)."""
-    n, k = scaled.shape
-    block = np.empty((n, k, width + 1), dtype=np.uint8)
-    _write_numbers(block, scaled, decimals, negative)
-    return block.reshape(n, k * (width + 1))[:, :-1]
-
-
 class Layout:
     """Encodes batches of rows into JSON objects with a fixed member order, vectorised."""
 

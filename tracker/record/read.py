@@ -1,4 +1,4 @@
-"""Read a recording back: ``read_trajectory`` for controller code, and the CSV export.
+"""Read a recording back: ``read_trajectory`` for controller code (exports: :mod:`tracker.record.export`).
 
 A controller's view of a plan (``tests/test_plan.py`` runs the same on a real recording)::
 
@@ -19,16 +19,12 @@ allocated once from the message indexes' counts. ``benchmarks/bench_read.py`` me
 """
 
 from dataclasses import dataclass
-import csv
-import datetime as dt
 import json
 import struct
 
 import numpy as np
 
 from tracker.exceptions import RecordingError
-from tracker.files import output_file
-from tracker.linalg import hermite
 
 LEG_FIELDS = ("length_mm", "velocity_mm_s", "acceleration_mm_s2", "envelope_worst_mm", "envelope_rss_mm",
               "lower_mm", "upper_mm", "within_limits", "flags")
@@ -256,7 +252,7 @@ def _read_chunks(stream, summary, wanted, path):
     # one thread decompresses a chunk ahead; two decode rows (numpy lets go of the GIL in its loops)
     with ThreadPoolExecutor(max_workers=1) as reading, ThreadPoolExecutor(max_workers=DECODE_THREADS) as decoders:
         jobs = [reading.submit(_chunk_records, stream, chunk, path) for chunk, _ in plan[:2]]
-        for k, (chunk, entries) in enumerate(plan):
+        for k, (_, entries) in enumerate(plan):
             records = jobs[k].result()
             if k + 2 < len(plan):
                 jobs.append(reading.submit(_chunk_records, stream, plan[k + 2][0], path))
@@ -378,98 +374,3 @@ def _gather(records, starts, length, width):
     for i in np.flatnonzero(~inside).tolist():
         rows[i, :length] = records[starts[i]:starts[i] + length]
     return rows
-
-
-def resample(trajectory, rate_hz):
-    """Return ``(time_ns, length_mm, velocity_mm_s)`` on a ``1/rate`` grid from the first sample.
-
-    Cubic Hermite: lengths with the recorded velocities as derivatives, velocities with the recorded
-    accelerations, so the resampled setpoints are consistent with the plan's rates.
-    """
-    t = (trajectory.time_ns - trajectory.time_ns[0]) / 1e9
-    count = int(np.floor(t[-1] * rate_hz + 1e-9)) + 1
-    offset_ns = np.rint(np.arange(count) * (1e9 / rate_hz)).astype(np.int64)
-    new_t = offset_ns / 1e9
-    length = hermite(t, trajectory.length_mm, trajectory.velocity_mm_s, new_t)
-    velocity = hermite(t, trajectory.velocity_mm_s, trajectory.acceleration_mm_s2, new_t)
-    return trajectory.time_ns[0] + offset_ns, length, velocity
-
-
-def iso_ns(ns):
-    """Return UTC ns since the Unix epoch as ISO 8601 with nanoseconds and ``Z``."""
-    seconds, nanos = divmod(int(ns), 1_000_000_000)
-    when = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc) + dt.timedelta(seconds=seconds)
-    return when.strftime("%Y-%m-%dT%H:%M:%S.") + f"{nanos:09d}Z"
-
-
-CSV_HEADER = (["utc", "t_s"] + [f"length_mm_{i}" for i in range(1, 7)] + [f"velocity_mm_s_{i}" for i in range(1, 7)])
-CSV_BLOCK_ROWS = 20_000  # rows formatted at a time (memory: ~4 MB of text each)
-
-
-def write_csv(trajectory, path, rate_hz=None, inputs=()):
-    """Write one row per setpoint (UTC, seconds from start, six lengths, six velocities), atomically.
-
-    Returns the number of rows. ``rate_hz`` resamples (see :func:`resample`). The rows are what
-    ``csv.writer`` writes of ``iso_ns(ns)``, ``f"{(ns - t0) / 1e9:.9f}"`` and ``f"{x:.4f}"`` of the
-    values rounded to 4 decimals (``\\r\\n`` line ends), made by numpy a block of rows at a time.
-    """
-    if rate_hz is None:
-        time_ns, length, velocity = trajectory.time_ns, trajectory.length_mm, trajectory.velocity_mm_s
-    else:
-        time_ns, length, velocity = resample(trajectory, rate_hz)
-    t0 = int(time_ns[0])
-    with output_file(path, text=True, inputs=inputs) as f:
-        csv.writer(f).writerow(CSV_HEADER)
-        for low in range(0, len(time_ns), CSV_BLOCK_ROWS):
-            high = min(low + CSV_BLOCK_ROWS, len(time_ns))
-            f.write(_csv_rows(time_ns[low:high], t0, length[low:high], velocity[low:high]))
-    return len(time_ns)
-
-
-def _csv_rows(time_ns, t0, length, velocity):
-    """The CSV text of rows: ``utc,t_s,length_mm_1..6,velocity_mm_s_1..6``, each line ending ``\\r\\n``."""
-    from tracker.record.jsonlayout import _number_block
-
-    n = len(time_ns)
-    if n == 0:
-        return ""
-    stamps = np.datetime_as_string(np.asarray(time_ns, dtype=np.int64).astype("datetime64[ns]"), unit="ns")
-    utc = np.frombuffer(stamps.astype("S29").tobytes(), dtype=np.uint8).reshape(n, 29)
-    elapsed = np.asarray(time_ns, dtype=np.int64) - t0
-    if np.any(elapsed < 0):  # only a resampled grid could; keep the exact text of f"{x:.9f}" there
-        seconds = np.array([f"{e / 1e9:.9f}".rjust(22) for e in elapsed.tolist()], dtype="S22")
-        t_s = np.frombuffer(seconds.tobytes(), dtype=np.uint8).reshape(n, 22)
-    else:
-        digits = max(len(str(int(elapsed.max()) // 10**9)), 1)
-        t_s = _number_block(elapsed[:, None], 9, 2 + digits + 9)
-    # x rounded to 4 decimals: rint(x * 1e4) as numpy's round does, and the sign of the rounded
-    # value (f"{-0.0:.4f}" is "-0.0000")
-    values = np.concatenate([length, velocity], axis=1)
-    if not np.all(np.isfinite(values)):
-        raise RecordingError("the trajectory holds a value that is not finite")
-    scaled = np.rint(values * 1e4)
-    negative = np.signbit(scaled)
-    scaled = scaled.astype(np.int64)
-    digits = max(len(str(int(np.abs(scaled).max()) // 10**4)), 1)
-    numbers = _number_block(scaled, 4, 2 + digits + 4, negative)
-    text = np.concatenate([utc, np.full((n, 1), ord("Z"), np.uint8), np.full((n, 1), ord(","), np.uint8), t_s,
-                           np.full((n, 1), ord(","), np.uint8), numbers,
-                           np.tile(np.frombuffer(b"\r\n", np.uint8), (n, 1))], axis=1)
-    return text[text != ord(" ")].tobytes().decode("ascii")
-
-
-def read_csv(path):
-    """Return ``(time_ns, t_s, length_mm, velocity_mm_s)`` from a CSV of :func:`write_csv`."""
-    with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
-    if rows[0] != CSV_HEADER:
-        raise RecordingError(f"{path}:1: not a tracker legs CSV header")
-    body = rows[1:]
-    times = []
-    for row in body:
-        whole, fraction = row[0].rstrip("Z").split(".")
-        base = dt.datetime.fromisoformat(whole).replace(tzinfo=dt.timezone.utc)
-        times.append(int((base - dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)).total_seconds()) * 1_000_000_000
-                     + int(fraction))
-    values = np.array([[float(x) for x in row[1:]] for row in body])
-    return np.array(times, dtype=np.int64), values[:, 0], values[:, 1:7], values[:, 7:13]

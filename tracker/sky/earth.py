@@ -30,7 +30,6 @@ import datetime as dt
 import enum
 import math
 from pathlib import Path
-from typing import Optional
 import warnings
 
 import numpy as np
@@ -77,7 +76,7 @@ _ORDER = {Status.MEASURED: 0, Status.PREDICTED: 1, Status.UNKNOWN: 2, Status.EXT
 class EarthOrientationSettings:
     """Where UT1-UTC and polar motion come from, and how stale they may be: ``[earth_orientation]``."""
 
-    finals_file: Optional[Path] = setting(None, kind=Path, optional=True,
+    finals_file: Path | None = setting(None, kind=Path, optional=True,
                                           doc="an IERS finals2000A.all; empty: the one in astropy-iers-data")
     max_ut1_uncertainty_s: float = setting(
         0.05, key="max_ut1_uncertainty_ms", scale=1e-3, low=0.0, open_low=True, high=10_000.0,
@@ -321,13 +320,8 @@ class EarthOrientation:
     timescale: object
     source: str
     table: object = None
-    package: Optional[str] = None
-    path: Optional[str] = None
-
-    @property
-    def covers_utc(self):
-        """``(first, last)`` datetimes of the table's values."""
-        return utc_of_mjd(self.table.first_mjd), utc_of_mjd(self.table.last_mjd)
+    package: str | None = None
+    path: str | None = None
 
     def describe(self):
         """Return the source, its dates and how to refresh it as a JSON-able dict."""
@@ -347,8 +341,8 @@ class EarthOrientation:
 
 def builtin_earth_orientation():
     """Return Skyfield's built-in timescale (its bundled UT1 table; no polar motion, no error columns)."""
-    from skyfield.api import load
     import skyfield
+    from skyfield.api import load
 
     ts = load.timescale(builtin=True)
     return EarthOrientation(ts, f"Skyfield {skyfield.__version__} built-in UT1 tables, no polar motion",
@@ -435,7 +429,7 @@ class Coverage:
     status: Status
     start_utc: dt.datetime
     end_utc: dt.datetime
-    days_beyond_measured: Optional[float]
+    days_beyond_measured: float | None
     days_beyond_predictions: float
     ut1_sigma_s: float
     pole_sigma_arcsec: float

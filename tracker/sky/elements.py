@@ -14,7 +14,6 @@ import json
 import math
 from pathlib import Path
 import re
-from typing import Optional
 
 from tracker.exceptions import ElementsError, SettingError
 from tracker.files import read_text
@@ -63,8 +62,8 @@ class ElementSet:
     epoch_utc: dt.datetime
     source: str
     line: int
-    tle: Optional[tuple] = None  # (line1, line2) for TLEs
-    omm: Optional[dict] = field(default=None, repr=False)  # the OMM fields, for OMM records
+    tle: tuple | None = None  # (line1, line2) for TLEs
+    omm: dict | None = field(default=None, repr=False)  # the OMM fields, for OMM records
     sample: bool = False  # the shipped synthetic sample (the only set planned from its epoch by default)
 
     @property
@@ -333,10 +332,10 @@ def shipped_sample():
 class OrbitSettings:
     """Where the element sets come from and how old they may be: ``[orbit]``."""
 
-    tle_file: Optional[Path] = setting(None, kind=Path, optional=True,
+    tle_file: Path | None = setting(None, kind=Path, optional=True,
                                        doc="TLE or OMM file; default: the shipped synthetic sample")
-    satellite: Optional[str] = setting(None, kind=str, optional=True, doc="name or catalogue number")
-    oem_file: Optional[Path] = setting(None, kind=Path, optional=True,
+    satellite: str | None = setting(None, kind=str, optional=True, doc="name or catalogue number")
+    oem_file: Path | None = setting(None, kind=Path, optional=True,
                                        doc="CCSDS OEM ephemeris (KVN or XML) instead of tle_file (not both)")
     warn_age_days: float = setting(3.0, low=0.0, open_low=True, doc="warn beyond this age at the pass")
     max_age_days: float = setting(14.0, low=0.0, open_low=True, doc="refuse beyond this, unless --allow-stale")

@@ -13,7 +13,7 @@ finite-difference derivatives. ``tests/test_orbit.py`` shows the direction error
 
 from dataclasses import dataclass, fields, replace
 import datetime as dt
-from typing import Optional, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -36,7 +36,7 @@ class OrbitSource(Protocol):
     and the recording read of it."""
 
     name: str
-    catalog_number: Optional[int]  # None for an OEM whose OBJECT_ID is not a number
+    catalog_number: int | None  # None for an OEM whose OBJECT_ID is not a number
     epoch_utc: dt.datetime  # the element set's epoch; an OEM's CREATION_DATE
     source: str  # the file, for messages
     line: int  # its line, for messages

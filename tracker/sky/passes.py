@@ -30,7 +30,6 @@ brute-force sampling of the exact route.
 from dataclasses import dataclass
 import datetime as dt
 import math
-from typing import Optional
 
 import numpy as np
 
@@ -54,13 +53,13 @@ class Pass:
     """One pass of a satellite over a station. Times are aware UTC datetimes."""
 
     satellite: str
-    catalog_number: Optional[int]  # None for an OEM whose OBJECT_ID is not a number
+    catalog_number: int | None  # None for an OEM whose OBJECT_ID is not a number
     rise_utc: dt.datetime
     culmination_utc: dt.datetime
     set_utc: dt.datetime
     max_elevation_deg: float
-    trackable_start_utc: Optional[dt.datetime]
-    trackable_end_utc: Optional[dt.datetime]
+    trackable_start_utc: dt.datetime | None
+    trackable_end_utc: dt.datetime | None
     min_sun_separation_deg: float  # commanded direction to the Sun, rise to set
     sunlit_fraction: float
     station_sun_elevation_deg: float

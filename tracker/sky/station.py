@@ -8,7 +8,6 @@ tips its z axis from Up towards azimuth ``mount_tilt_azimuth_deg``. With no tilt
 
 from dataclasses import dataclass
 import math
-from typing import Optional
 
 import numpy as np
 
@@ -44,7 +43,7 @@ class Station:
                                             doc="azimuth the base's normal is tilted towards (0 = North, 90 = East)")
     elevation_mask_deg: float = setting(10.0, low=-5.0, high=89.0, doc="rise and set are crossings of this elevation")
     sun_exclusion_deg: float = setting(30.0, low=0.0, high=180.0, doc="minimum boresight-Sun angle before a warning")
-    weather: Optional[Weather] = setting(None, kind=Weather, optional=True,
+    weather: Weather | None = setting(None, kind=Weather, optional=True,
                                          doc="for refraction; without it, a standard atmosphere")
 
     def __post_init__(self):

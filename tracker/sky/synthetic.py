@@ -9,7 +9,6 @@ from tracker.constants import WGS72_MU_KM3_S2, WGS72_RE_KM, WGS84_A_M
 from tracker.exceptions import ElementsError
 from tracker.sky.elements import UTC, validate_tle_line
 
-
 _SGP4_EPOCH0 = dt.datetime(1949, 12, 31, tzinfo=UTC)
 
 

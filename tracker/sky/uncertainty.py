@@ -27,8 +27,6 @@ import numpy as np
 from tracker.exceptions import TrackerError
 from tracker.settings import check, setting
 
-TABLE = "orbit_uncertainty"  # the configuration table these fields are read from (tracker.cli.config)
-
 
 class OrbitUncertaintyError(TrackerError):
     """An orbit-uncertainty model, its inputs, or an element-set history cannot be used."""

@@ -89,7 +89,7 @@ class _Builder:
                                                   f" (line {first.meta[key].line}): an OEM holds one object and"
                                                   " one time system")
             segments.append(self.segment(seg))
-        for previous, segment, seg in zip(segments, segments[1:], raw.segments[1:]):
+        for previous, segment in zip(segments, segments[1:]):
             if segment.useable_s[0] < previous.useable_s[1] - TIME_TOLERANCE_S:
                 self.fail(segment.useable_lines[0], f"the useable span overlaps that of the segment at line"
                                                     f" {previous.line} (502.0-B-3 5.2.4.4)")

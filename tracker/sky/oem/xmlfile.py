@@ -9,8 +9,21 @@ km**2, ...).
 
 import xml.parsers.expat
 
-from tracker.sky.oem.parse import (ACCELERATION_KEYS, COVARIANCE_KEYS, HEADER_KEYS, HEADER_REQUIRED, META_KEYS, META_REQUIRED,
-                        STATE_KEYS, EphemerisError, Field, RawCovariance, RawOem, RawSegment, parse_number)
+from tracker.sky.oem.parse import (
+    ACCELERATION_KEYS,
+    COVARIANCE_KEYS,
+    HEADER_KEYS,
+    HEADER_REQUIRED,
+    META_KEYS,
+    META_REQUIRED,
+    STATE_KEYS,
+    EphemerisError,
+    Field,
+    RawCovariance,
+    RawOem,
+    RawSegment,
+    parse_number,
+)
 
 XML_UNITS = {**{k: "km" for k in STATE_KEYS[:3]}, **{k: "km/s" for k in STATE_KEYS[3:]},
              **{k: "km/s**2" for k in ACCELERATION_KEYS},
