@@ -79,7 +79,8 @@ def main():
     los = line_of_sight(observation, origin, offsets, 1.0)
     p = pointing(los, config.station, config.pointing)
     mjd = mjd_of(origin) + offsets / 86400.0
-    t_sky, _ = best(lambda: sky_terms(los, p, config.station, config.pointing, config.orbit_uncertainty, 0.0, earth, mjd))
+    t_sky, _ = best(lambda: sky_terms(los, p, config.station, config.pointing, config.orbit_uncertainty, 0.0,
+                                      earth, mjd))
     print(f"sky terms (orbit, Earth orientation, refraction, point-ahead): {t_sky / n * 1e6:.2f} us/sample")
     path, package = package_finals_path()
     t_read, table = best(lambda: read_finals(path))

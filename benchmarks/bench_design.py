@@ -59,25 +59,28 @@ def show(label, seconds, doc, status):
     d = doc["designed"]["design"]
     print(f"\n{label}: {seconds:.1f} s, exit {status}; {doc['search']['population']} candidates x "
           f"{doc['search']['generations']} generations, {doc['search']['evaluations']} designs evaluated")
-    print(f"  design: R_B {d['base_radius']:.4f} m, R_p {d['platform_radius']:.4f} m, phi_B {d['base_joint_offset']:.3f} "
-          f"deg, phi_p {d['platform_joint_offset']:.3f} deg, home {d['home_height']:.4f} m")
+    print(f"  design: R_B {d['base_radius']:.4f} m, R_p {d['platform_radius']:.4f} m, "
+          f"phi_B {d['base_joint_offset']:.3f} deg, phi_p {d['platform_joint_offset']:.3f} deg, "
+          f"home {d['home_height']:.4f} m")
     for part in ("cone", "passes"):
         a, b = doc["designed"].get(part), doc["configured"].get(part)
         if not a:
             continue
-        print(f"  {part}: within budget {100 * b['fraction_within_budget']:.2f} % -> {100 * a['fraction_within_budget']:.2f} %"
-              f" (actuators), {100 * b['fraction_within_budget_with_geometry']:.2f} % -> "
+        print(f"  {part}: within budget {100 * b['fraction_within_budget']:.2f} % -> "
+              f"{100 * a['fraction_within_budget']:.2f} % (actuators), "
+              f"{100 * b['fraction_within_budget_with_geometry']:.2f} % -> "
               f"{100 * a['fraction_within_budget_with_geometry']:.2f} % (+ geometric errors); worst "
               f"{a['worst_pointing_mrad']:.3f} / {a['worst_pointing_with_geometry_mrad']:.3f} mrad; condition "
               f"{a['max_condition']:.2f}; legs {a['leg_length_range_mm'][0]:.1f}-{a['leg_length_range_mm'][1]:.1f} mm; "
               f"joints {a['max_base_joint_angle_deg']:.2f} / {a['max_platform_joint_angle_deg']:.2f} deg; gap "
               f"{a['min_leg_clearance_mm']:.1f} mm")
         if part == "passes":
-            print(f"    fastest leg {a['max_speed_mm_s']:.2f} mm/s, largest acceleration {a['max_acceleration_mm_s2']:.3f} "
-                  "mm/s^2")
+            print(f"    fastest leg {a['max_speed_mm_s']:.2f} mm/s, "
+                  f"largest acceleration {a['max_acceleration_mm_s2']:.3f} mm/s^2")
     for m in doc["proof"]["monte_carlo"]:
         print(f"  Monte Carlo ({'+ geometry' if m['with_geometry'] else 'actuators'}): max ratio {m['max_ratio']:.6f}, "
-              f"vertex ratio {m['vertex_ratio_min']:.6f}-{m['vertex_ratio_max']:.6f}, scaling {m['second_order_scaling']:.3f}")
+              f"vertex ratio {m['vertex_ratio_min']:.6f}-{m['vertex_ratio_max']:.6f}, "
+              f"scaling {m['second_order_scaling']:.3f}")
     print(f"  violated: {doc['violated'] or 'none'}; binding: {', '.join(doc['binding'])}")
 
 

@@ -83,7 +83,8 @@ def split(command, folder, title):
 
 
 def parts():
-    """Per-message costs: json.dumps vs tracker.record.jsonlayout, mcap Writer vs the bulk writer, Skyfield vs Hermite."""
+    """Per-message costs: json.dumps vs tracker.record.jsonlayout, mcap Writer vs the bulk writer, Skyfield vs
+    Hermite."""
     import io
 
     from mcap.writer import Writer

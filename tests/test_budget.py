@@ -177,8 +177,8 @@ def test_refraction_term_is_its_stated_formula(world, weather):
     if weather is None:
         np.testing.assert_allclose(plan.budget.refraction_rad[index], terms["refraction_rad"], rtol=1e-6)
     # with refraction not applied, the error is the whole refraction
-    off = sky_terms(g, p, station, dataclasses.replace(config.pointing, refraction=False), config.orbit_uncertainty, 0.0,
-                    observation.earth, mjd_of(plan.origin_utc) + plan.trajectory.tracked().offset_s[index] / 86400)
+    off = sky_terms(g, p, station, dataclasses.replace(config.pointing, refraction=False), config.orbit_uncertainty,
+                    0.0, observation.earth, mjd_of(plan.origin_utc) + plan.trajectory.tracked().offset_s[index] / 86400)
     np.testing.assert_allclose(off["refraction_rad"], r)
 
 
@@ -220,7 +220,8 @@ def test_budget_channel_summary_and_strict_budget(tmp_path, capsys):
     from mcap.reader import make_reader
 
     out = tmp_path / "p.mcap"
-    code, stdout, err = run(capsys, "plan", "--start", "2026-12-14T00:00:00Z", "--rate", "5", "--out", str(out), "--json")
+    code, stdout, err = run(capsys, "plan", "--start", "2026-12-14T00:00:00Z", "--rate", "5", "--out", str(out),
+                            "--json")
     assert code == 0
     doc = json.loads(stdout)
     b = doc["pointing_budget"]

@@ -36,7 +36,8 @@ def test_minimal_site_file_takes_paper_defaults(tmp_path):
 
 
 @pytest.mark.parametrize("text, message", [
-    (STATION + "[platform]\nbase_radius_m = -1.5\n", "site.toml:6: platform.base_radius_m: must be within (0, 50], got -1.5"),
+    (STATION + "[platform]\nbase_radius_m = -1.5\n",
+     "site.toml:6: platform.base_radius_m: must be within (0, 50], got -1.5"),
     ("[station]\nlatitude_deg = 31.0\nlongitude_deg = 2.0\n", "site.toml:1: station.height_m: missing (required)"),
     ("[station]\nlatitude_deg = 100.0\nlongitude_deg = 2.0\nheight_m = 1.0\n",
      "site.toml:2: station.latitude_deg: must be within [-90, 90], got 100"),
@@ -49,7 +50,8 @@ def test_minimal_site_file_takes_paper_defaults(tmp_path):
      "site.toml:6: error_budget.base_joint_angle_mrad: must be a list of 6 numbers"),
     (STATION + "[plan]\nrate_hz = \"fast\"\n", "site.toml:6: plan.rate_hz: must be a number, got 'fast'"),
     (STATION + "[orbit]\ntle_file = \"missing.tle\"\n", "site.toml:6: orbit.tle_file: no such file"),
-    (STATION + "[pointing]\ncommand = \"recieve\"\n", "pointing.command: must be one of transmit, receive, got 'recieve'"),
+    (STATION + "[pointing]\ncommand = \"recieve\"\n",
+     "pointing.command: must be one of transmit, receive, got 'recieve'"),
     (STATION + "\n[plna]\nrate_hz = 5\n", "site.toml:6: plna: unknown table (did you mean plan?)"),
     ("[station\n", "site.toml:1: invalid TOML"),
 ])

@@ -198,7 +198,8 @@ def test_pass_stretches_end_exactly_at_beta_max_and_follow_the_mount():
     assert np.all(np.abs(st.beta_rad) <= beta_max)
     assert np.abs(st.edge_beta_rad) == pytest.approx([beta_max, beta_max], abs=1e-12)
     assert 0.0 < coverage < 0.5
-    tilted, tilted_coverage = pass_stretches(passes, Mount(0.0, math.radians(30.0), math.radians(300.0)).base_from_level(),
+    tilted, tilted_coverage = pass_stretches(passes,
+                                             Mount(0.0, math.radians(30.0), math.radians(300.0)).base_from_level(),
                                              beta_max)
     assert any(len(s.alpha_rad) for s in tilted) and tilted_coverage > coverage  # the low pass comes into the cone
     thin, _ = pass_stretches(passes, Mount().base_from_level(), beta_max, thin=10)
@@ -249,8 +250,8 @@ def test_the_written_design_is_a_complete_configuration(quick_design, capsys, tm
     assert config.station.latitude_deg == load_config().station.latitude_deg
     code, stdout, _ = run(capsys, "tolerances", "--config", str(out), "--grid", "12,5", "--json")
     assert code == 0 and json.loads(stdout)["pointing"][0]["actuator_tolerance_mm"] == 0.15
-    code, stdout, _ = run(capsys, "plan", "--config", str(out), *START, "--rate", "5", "--out", str(tmp_path / "p.mcap"),
-                          "--json")
+    code, stdout, _ = run(capsys, "plan", "--config", str(out), *START, "--rate", "5",
+                          "--out", str(tmp_path / "p.mcap"), "--json")
     assert code in (0, 1) and json.loads(stdout)["pass"]["max_elevation_deg"] > 50
 
 
@@ -317,7 +318,8 @@ def test_bad_input_is_one_line_exit_2_and_no_file(capsys, tmp_path, args, messag
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[limits]\nstroke_min_mm = 900\nstroke_max_mm = 800\n", "7: limits.stroke_max_mm: must be > stroke_min_mm (900), got 800"),
+    ("[limits]\nstroke_min_mm = 900\nstroke_max_mm = 800\n",
+     "7: limits.stroke_max_mm: must be > stroke_min_mm (900), got 800"),
     ("[limits]\nplatform_joint_max_deg = 0\n", "6: limits.platform_joint_max_deg: must be within (0, 180], got 0"),
     ("[limits]\nbase_joint_max_deg = -5\n", "6: limits.base_joint_max_deg: must be within (0, 180], got -5"),
     ("[design]\nbase_radius_m = [1.2, 0.4]\n", "6: design.base_radius_m: bounds are inverted: min 1.2 > max 0.4 m"),

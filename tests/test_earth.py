@@ -118,7 +118,8 @@ def _cut(lines, k, column=None, text=None, length=None):
 
 @pytest.mark.parametrize("edit, message", [
     (lambda L: _cut(L, 5, 59, "  x.12345 "), ":6: UT1-UTC (columns 59-68) is not a number: '  x.12345 '"),
-    (lambda L: _cut(L, len(L) - 1, length=40), ":{n}: the line ends at column 40, before UT1-UTC (columns 59-68): truncated?"),
+    (lambda L: _cut(L, len(L) - 1, length=40),
+     ":{n}: the line ends at column 40, before UT1-UTC (columns 59-68): truncated?"),
     (lambda L: _cut(L, len(L) - 1, length=64), ":{n}: the line ends at column 64, before UT1-UTC"),
     (lambda L: L[:10] + L[11:], ":11: MJD {m11} follows {m9}: rows must be consecutive days"),
     (lambda L: _cut(L, 3, 58, "Q"), ":4: UT1-UTC flag (column 58) must be I (IERS) or P (prediction), got 'Q'"),
@@ -158,7 +159,8 @@ def test_a_measured_value_after_predictions_is_refused(tmp_path):
         read_finals(path)
     path = excerpt(tmp_path, LAST_MEASURED[1] - 3, LAST_MEASURED[1] + 3,
                    edit=lambda L: L[:5] + [L[5][:57] + "I" + L[5][58:]] + L[6:])
-    with pytest.raises(EarthOrientationError, match=r":6: a measured \(I\) UT1-UTC after the predictions \(P\) began at line 5"):
+    with pytest.raises(EarthOrientationError,
+                       match=r":6: a measured \(I\) UT1-UTC after the predictions \(P\) began at line 5"):
         read_finals(path)
 
 
@@ -313,13 +315,15 @@ def test_the_earth_orientation_term_is_the_earth_rotated_by_the_error(which):
     offsets = np.arange(0.0, 86400.0, 61.0)
     a = sample_line_of_sight(Observation(Target(elements, nominal.timescale), st, nominal, load_ephemeris()), epoch,
                              offsets)
-    b = sample_line_of_sight(Observation(Target(elements, moved.timescale), st, moved, load_ephemeris()), epoch, offsets)
+    b = sample_line_of_sight(Observation(Target(elements, moved.timescale), st, moved, load_ephemeris()), epoch,
+                             offsets)
     visible = azimuth_elevation_deg(a.position_enu_m)[1] > 10.0
     turned = angle_between_rad(a.position_enu_m, b.position_enu_m)[visible]
     station = itrs_from_geodetic_m(st.latitude_deg, st.longitude_deg, st.height_m)
     n = len(offsets)
     if which == "ut1":
-        predicted, _, _ = earth_orientation_uncertainty(np.full(n, delta), np.zeros((n, 2)), a.satellite_itrs_m, station)
+        predicted, _, _ = earth_orientation_uncertainty(np.full(n, delta), np.zeros((n, 2)), a.satellite_itrs_m,
+                                                        station)
         # |omega x r_station| delta / range alone (the station carried round) misses the turn of the direction
         # itself, omega delta |z x u|: up to half of the whole at long range, which the full formula has
         u = a.position_enu_m / np.linalg.norm(a.position_enu_m, axis=1)[:, None]

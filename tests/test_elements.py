@@ -61,7 +61,8 @@ def _corrupt(text, line_index, column, char):
 
 @pytest.mark.parametrize("mutate, message", [
     (lambda t: _corrupt(t, 1, 68, str((int(t.splitlines()[1][68]) + 1) % 10)), "test.tle:2: TLE line 1 checksum is"),
-    (lambda t: t.replace(t.splitlines()[2], t.splitlines()[2][:60]), "test.tle:3: TLE line 2 has 60 characters, expected 69"),
+    (lambda t: t.replace(t.splitlines()[2], t.splitlines()[2][:60]),
+     "test.tle:3: TLE line 2 has 60 characters, expected 69"),
     (lambda t: _corrupt(t, 2, 10, "x"), "test.tle:3: TLE line 2 columns 9-16 (inclination): not a valid number"),
     (lambda t: t.replace("2 99350", "2 99351"), "test.tle:3: TLE line 2 checksum"),
     (lambda t: "\n".join(t.splitlines()[:2]) + "\n", "test.tle:2: TLE line 1 is not followed by a line 2"),

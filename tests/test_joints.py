@@ -105,7 +105,8 @@ def test_pair_distances_against_brute_force(rng):
     top = r[:, None, :] + np.swapaxes(q @ g.platform_joints_m().T, 1, 2)
     exact = leg_distances_m(g.base_joints_m(), top)
     for n in range(3):
-        brute = [brute_distance(g.base_joints_m()[i], top[n, i], g.base_joints_m()[j], top[n, j], 201) for i, j in PAIRS]
+        brute = [brute_distance(g.base_joints_m()[i], top[n, i], g.base_joints_m()[j], top[n, j], 201)
+                 for i, j in PAIRS]
         assert exact[n] == pytest.approx(brute, abs=1e-9)
 
 
@@ -147,7 +148,8 @@ def test_platform_joint_angle_turns_with_the_platform():
 def test_home_axes_are_zero_at_home_and_normal_axes_match_the_leg_inclination():
     g = PlatformGeometry()
     r, q = np.array([g.home_position_m]), np.eye(3)[None]
-    home = joint_state(r, q, g.base_joints_m(), g.platform_joints_m(), g.home_position_m, JointAxis.HOME, JointAxis.HOME)
+    home = joint_state(r, q, g.base_joints_m(), g.platform_joints_m(), g.home_position_m, JointAxis.HOME,
+                       JointAxis.HOME)
     assert home.base_angle_rad == pytest.approx(np.zeros((1, 6)), abs=1e-7)
     assert home.platform_angle_rad == pytest.approx(np.zeros((1, 6)), abs=1e-7)
     normal = joint_state(r, q, g.base_joints_m(), g.platform_joints_m(), g.home_position_m)
@@ -170,7 +172,8 @@ def test_a_platform_joint_at_the_base_plane():
     height = float(state.platform_joint_height_m[0, 0])
     assert joint_flags(state, replace(wide, base_clearance_m=height))[0, 0] == 0
     assert joint_flags(state, replace(wide, base_clearance_m=height + 1e-12))[0, 0] == int(Violation.BASE_CLEARANCE)
-    assert joint_flags(state, replace(wide, base_clearance_m=0.1))[0].tolist() == [int(Violation.BASE_CLEARANCE)] + [0] * 5
+    assert (joint_flags(state, replace(wide, base_clearance_m=0.1))[0].tolist()
+            == [int(Violation.BASE_CLEARANCE)] + [0] * 5)
 
 
 def test_validation_of_one_pose_equals_the_batch_and_margins_match_the_flags(rng):

@@ -47,8 +47,10 @@ def test_interpolated_geometry_is_within_a_microradian_of_skyfield_at_every_samp
     offsets = np.arange(*pass_window, 1.0 / config.plan.rate_hz)  # default rate 50 Hz, default step 1 s
     observation = _obs(sat, config.station, orientation, ephemeris)
     parts = [sample_line_of_sight(observation, SAMPLE_EPOCH, offsets[k:k + 2000]) for k in range(0, len(offsets), 2000)]
-    reference = type(parts[0])(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in parts[0].__dataclass_fields__})
-    fast = line_of_sight(_obs(sat, config.station, orientation, ephemeris), SAMPLE_EPOCH, offsets, config.plan.geometry_step_s)
+    reference = type(parts[0])(**{f: np.concatenate([getattr(p, f) for p in parts])
+                                  for f in parts[0].__dataclass_fields__})
+    fast = line_of_sight(_obs(sat, config.station, orientation, ephemeris), SAMPLE_EPOCH, offsets,
+                         config.plan.geometry_step_s)
     for name in ("position_enu_m", "receive_enu", "transmit_enu", "sun_enu"):
         error = angle_between_rad(getattr(reference, name), getattr(fast, name)).max()
         # 1 urad is the requirement; what is left (2e-9 rad) comes from SGP4's velocity, used as the
@@ -193,7 +195,8 @@ def test_geometry_agrees_with_an_independent_implementation_given_the_same_iers_
 
 def test_point_ahead_eq1_agrees_with_exact_light_time(world, pass_window):
     config, orientation, ephemeris, _, sat = world
-    g = sample_line_of_sight(_obs(sat, config.station, orientation, ephemeris), SAMPLE_EPOCH, np.arange(*pass_window, 2.0))
+    g = sample_line_of_sight(_obs(sat, config.station, orientation, ephemeris), SAMPLE_EPOCH,
+                             np.arange(*pass_window, 2.0))
     p = pointing(g, config.station, config.pointing)
     assert np.max(np.abs(p.point_ahead_rad / p.point_ahead_exact_rad - 1.0)) < 0.01
     culmination = np.argmax(p.elevation_deg)

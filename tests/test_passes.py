@@ -118,7 +118,8 @@ def test_all_satellites_of_a_file_by_default(capsys):
     (lambda d: (d / "site.toml").write_text("[station]\nlatitude_deg = 91.0\nlongitude_deg = 0.0\nheight_m = 1.0\n"),
      ["--config", "{d}/site.toml"], "site.toml:2: station.latitude_deg: must be within [-90, 90], got 91"),
     (lambda d: None, ["--station", "95,0,0"], "--station: latitude_deg: must be within [-90, 90], got 95"),
-    (lambda d: None, ["--start", "2027-02-01T00:00:00Z"], "beyond the 14-day limit; get a fresh one, or pass --allow-stale"),
+    (lambda d: None, ["--start", "2027-02-01T00:00:00Z"],
+     "beyond the 14-day limit; get a fresh one, or pass --allow-stale"),
     (lambda d: None, ["--start", "yesterday"], "--start: not an ISO 8601 time"),
     (lambda d: None, ["--start", "2026-12-20T00:00:00Z", "--days", "10"], "is 16.0 days from the end of the window "
                                                                           "(2026-12-30T00:00:00Z)"),

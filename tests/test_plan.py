@@ -17,7 +17,8 @@ from helpers import run, tle_text
 START = ["--start", "2026-12-14T00:00:00Z"]
 TOPICS = {
     "/pass/geometry": "tracker.PassGeometry", "/platform/angles": "tracker.PlatformAngles",
-    "/hexapod/legs": "tracker.HexapodLegs", "/pointing/budget": "tracker.PointingBudget", "/tf": "foxglove.FrameTransforms", "/hexapod/scene": "foxglove.SceneUpdate",
+    "/hexapod/legs": "tracker.HexapodLegs", "/pointing/budget": "tracker.PointingBudget",
+    "/tf": "foxglove.FrameTransforms", "/hexapod/scene": "foxglove.SceneUpdate",
     "/satellite/location": "foxglove.LocationFix", "/station/location": "foxglove.LocationFix",
     "/events": "foxglove.Log",
 }
@@ -300,7 +301,8 @@ def test_paper_convention_yaws_the_platform(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--start", "2026-12-14T00:00:00Z", "--station", "-89.9,0,0"], "no pass of CUBESAT-350 (SYNTHETIC) #99350 enters the workspace"),
+    (["--start", "2026-12-14T00:00:00Z", "--station", "-89.9,0,0"],
+     "no pass of CUBESAT-350 (SYNTHETIC) #99350 enters the workspace"),
     (["--start", "2026-12-14T00:00:00Z", "--pass", "9"], "no pass 9: 2 pass(es)"),
     (["--start", "2026-12-14T00:00:00Z", "--satellite", "HUBBLE"], "no satellite 'HUBBLE'"),
     (["--start", "2027-03-01T00:00:00Z"], "beyond the 14-day limit"),
@@ -308,7 +310,8 @@ def test_paper_convention_yaws_the_platform(tmp_path, capsys):
     (["--start", "2026-12-14T00:00:00Z", "--config", "{d}/bad.toml"], "bad.toml:2: limits.stroke_min_mm: must be > 0"),
     (["--start", "2026-12-14T00:00:00Z", "--out", "{d}/no/such/folder/p.mcap"], "cannot write: no such folder"),
     (["--start", "2026-12-14T00:00:00Z", "--out", "{d}"], "cannot write: it is a directory"),
-    (["--start", "2026-12-14T00:00:00Z", "--tle", "{d}/one.tle", "--out", "{d}/one.tle"], "is the same file as the input"),
+    (["--start", "2026-12-14T00:00:00Z", "--tle", "{d}/one.tle", "--out", "{d}/one.tle"],
+     "is the same file as the input"),
     (["--start", "2026-12-14T00:00:00Z", "--tle", "{d}/multi.tle"], "holds 2 satellites"),
 ])
 def test_error_paths_leave_no_file(tmp_path, capsys, monkeypatch, args, message):
@@ -365,7 +368,8 @@ def test_default_output_in_the_current_folder_and_no_progress_bar_off_a_terminal
     ("2026-12-13T12:00:00", "2026-12-14T01:39", None),  # fresh: the next pass from now
     ("2026-12-19T12:00:00", "2026-12-19T23:27", None),
     ("2026-12-21T12:00:00", "2026-12-14T01:39", "no trackable pass from now"),  # none left before 12-28
-    ("2031-06-01T00:00:00", "2026-12-14T01:39", "start: the epoch of the shipped sample CUBESAT-350"),  # long after: from the epoch
+    ("2031-06-01T00:00:00", "2026-12-14T01:39",
+     "start: the epoch of the shipped sample CUBESAT-350"),  # long after: from the epoch
 ])
 def test_the_defaults_work_on_any_date(tmp_path, capsys, monkeypatch, now, rise, note):
     from tracker.cli import common
@@ -399,7 +403,8 @@ def test_accelerations_do_not_depend_on_the_rate():
     p = first_trackable_pass(obs, start, start + dt.timedelta(days=1), config.pointing, config.limits.beta_max_rad)
     # 20 s low in the sky, 12 to 19 deg elevation, where refraction is a few arcminutes
     low = replace(p, trackable_start_utc=p.rise_utc + dt.timedelta(seconds=15),
-                  trackable_end_utc=p.rise_utc + dt.timedelta(seconds=35), set_utc=p.rise_utc + dt.timedelta(seconds=60))
+                  trackable_end_utc=p.rise_utc + dt.timedelta(seconds=35),
+                  set_utc=p.rise_utc + dt.timedelta(seconds=60))
     slow = plan_pass(obs, low, config.hexapod, config.pointing, config.plan, 50.0).trajectory.tracked()
     fast = plan_pass(obs, low, config.hexapod, config.pointing, config.plan, 1000.0).trajectory.tracked()
     common = np.isin(fast.time_ns, slow.time_ns)

@@ -22,9 +22,9 @@ def _geometry(rho_enu, velocity_enu, n=1):
     tau = np.linalg.norm(rho, axis=1) / C
     receive = unit(rho - v * tau[:, None])
     transmit = unit(rho + v * tau[:, None])
-    return LineOfSight(offset_s=np.arange(n, dtype=float), position_enu_m=rho, velocity_enu_m_s=v, relative_velocity_m_s=v,
-                    receive_enu=receive, transmit_enu=transmit, sun_enu=np.tile([0.0, -1.0, 0.0], (n, 1)),
-                    shadow_margin_m=np.ones(n), satellite_itrs_m=rho)
+    return LineOfSight(offset_s=np.arange(n, dtype=float), position_enu_m=rho, velocity_enu_m_s=v,
+                       relative_velocity_m_s=v, receive_enu=receive, transmit_enu=transmit,
+                       sun_enu=np.tile([0.0, -1.0, 0.0], (n, 1)), shadow_margin_m=np.ones(n), satellite_itrs_m=rho)
 
 
 def test_a_satellite_straight_overhead_is_beta_zero_and_point_ahead_is_2v_over_c():
@@ -36,11 +36,13 @@ def test_a_satellite_straight_overhead_is_beta_zero_and_point_ahead_is_2v_over_c
     assert p.v_perp_m_s[0] == pytest.approx(7600.0)
     assert p.point_ahead_rad[0] == pytest.approx(2 * 7600.0 / C, rel=1e-12)
     assert p.point_ahead_exact_rad[0] == pytest.approx(2 * 7600.0 / C, rel=1e-6)
-    straight_up = pointing(replace(g, receive_enu=np.array([[0.0, 0.0, 1.0]])), station, PointingSettings(Command.RECEIVE, False))
+    straight_up = pointing(replace(g, receive_enu=np.array([[0.0, 0.0, 1.0]])), station,
+                           PointingSettings(Command.RECEIVE, False))
     assert straight_up.tilt_rad[0] == 0.0
     assert platform_angles(straight_up, station)[1][0] == 0.0
     # along the line of sight the velocity turns nothing
-    radial = pointing(_geometry([0.0, 0.0, 350e3], [0.0, 0.0, 7600.0]), station, PointingSettings(Command.RECEIVE, False))
+    radial = pointing(_geometry([0.0, 0.0, 350e3], [0.0, 0.0, 7600.0]), station,
+                      PointingSettings(Command.RECEIVE, False))
     assert radial.v_perp_m_s[0] == pytest.approx(0.0, abs=1e-9) and radial.range_rate_m_s[0] == pytest.approx(7600.0)
 
 

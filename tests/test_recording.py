@@ -383,7 +383,8 @@ def test_rows_of_one_length_that_are_not_the_layout_read_through_json(recording,
     _rewrite(recording, odd, rewrite)
     with open(odd, "rb") as f:
         rewritten = [m.data for _, c, m in make_reader(f).iter_messages(topics=["/hexapod/legs"])]
-    assert sum(b"e+0" in data for data in rewritten) > len(rewritten) // 4 and len({len(data) for data in rewritten}) < 10
+    assert (sum(b"e+0" in data for data in rewritten) > len(rewritten) // 4
+            and len({len(data) for data in rewritten}) < 10)
     fast, plain = read_trajectory(odd), read_trajectory(odd, fast=False)
     _same(fast, plain)
     assert np.allclose(fast.jacobian_condition, read_trajectory(recording).jacobian_condition, rtol=1e-2)

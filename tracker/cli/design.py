@@ -60,7 +60,8 @@ def add_parser(verbs):
     design.add_argument("--min-joint-spacing-mm", metavar="MM", type=float,
                         help="centre distance neighbouring joints need (default design.min_joint_spacing_mm)")
     design.add_argument("--seed", metavar="N", type=int, help="seed of the search (default design.seed)")
-    design.add_argument("--population", metavar="N", type=int, help="candidates per variable (default design.population)")
+    design.add_argument("--population", metavar="N", type=int,
+                        help="candidates per variable (default design.population)")
     design.add_argument("--iterations", metavar="N", type=int, help="generations at most (default design.iterations)")
     design.add_argument("--search-grid", metavar="NA,NB", help="alpha steps over the symmetry sector, beta steps "
                         "(default design.search_grid)")
@@ -72,7 +73,8 @@ def add_parser(verbs):
                         help="the configuration to write (default design.toml)")
     design.add_argument("--plot", metavar="FILE.png", help="maps before and after, with the passes' tracks")
     design.add_argument("--accept-violations", action="store_true",
-                        help="exit 0 even when the best design found violates a hard limit (it is written, and says so)")
+                        help="exit 0 even when the best design found violates a hard limit "
+                        "(it is written, and says so)")
     design.set_defaults(run=run)
 
 
@@ -110,7 +112,8 @@ def _settings(args, config):
             settings = replace(settings, **{name: value})
         except SettingError as exc:
             option = next((o for o, (v, _, _) in BOUND_OPTIONS.items() if VARIABLES[v][0] == name),
-                          {"min_joint_spacing_m": "min_joint_spacing_mm", "monte_carlo_poses": "monte_carlo"}.get(name, name))
+                          {"min_joint_spacing_m": "min_joint_spacing_mm",
+                           "monte_carlo_poses": "monte_carlo"}.get(name, name))
             raise ConfigError(f"--{option.replace('_', '-')}: {exc.rule}") from None
     return settings
 
@@ -272,8 +275,9 @@ def _header(args, result, window):
     lines = [f"# Designed by tracker {__version__}: {command}",
              f"# workspace: {result.problem.workspace.kind}"
              + (f", passes from {window[0]:%Y-%m-%dT%H:%M:%SZ} to {window[1]:%Y-%m-%dT%H:%M:%SZ}" if window else ""),
-             f"# R_B {d['base_radius']:.4f} m, R_p {d['platform_radius']:.4f} m, phi_B {d['base_joint_offset']:.3f} deg, "
-             f"phi_p {d['platform_joint_offset']:.3f} deg, home {d['home_height']:.4f} m"]
+             f"# R_B {d['base_radius']:.4f} m, R_p {d['platform_radius']:.4f} m, "
+             f"phi_B {d['base_joint_offset']:.3f} deg, phi_p {d['platform_joint_offset']:.3f} deg, "
+             f"home {d['home_height']:.4f} m"]
     for part, a in result.designed_assessment.items():
         if a is None:
             continue

@@ -1,4 +1,5 @@
-"""``tracker eop``: where Earth orientation comes from, how far it is measured and predicted, and its values at a date."""
+"""``tracker eop``: where Earth orientation comes from, how far it is measured and predicted, and its values at a
+date."""
 
 
 def add_parser(verbs):

@@ -180,7 +180,8 @@ def orbit_uncertainty(args, config, sets, element_set, timescale=None):
         return model, (f"{what} with the error growth fitted to its own history ({report.n_element_sets} element "
                        f"sets, {report.first_epoch_utc} to {report.last_epoch_utc})")
     model = config.orbit_uncertainty
-    named = "the default orbit-uncertainty model" if model == DEFAULT_MODEL else "the configured [orbit_uncertainty] model"
+    named = ("the default orbit-uncertainty model" if model == DEFAULT_MODEL
+             else "the configured [orbit_uncertainty] model")
     return model, f"{what} with {named}"
 
 

@@ -186,9 +186,11 @@ def tolerance_text(report, table2):
     )
     if "limits" in doc:
         lim, w = doc["limits"], doc["limits"]["worst"]
-        out += ["", "Limits over the domain (the configured [limits] and actuators; joints per tracker.hexapod.joints):",
-                f"legs {lim['leg_length_range_mm'][0]:.1f} to {lim['leg_length_range_mm'][1]:.1f} mm; base joints up to "
-                f"{w['base_joint']['value']:.2f} deg, platform joints up to {w['platform_joint']['value']:.2f} deg; "
+        out += ["", "Limits over the domain (the configured [limits] and actuators; "
+                "joints per tracker.hexapod.joints):",
+                f"legs {lim['leg_length_range_mm'][0]:.1f} to {lim['leg_length_range_mm'][1]:.1f} mm; "
+                f"base joints up to {w['base_joint']['value']:.2f} deg, "
+                f"platform joints up to {w['platform_joint']['value']:.2f} deg; "
                 f"smallest leg-leg gap {w['leg_clearance']['value']:.1f} mm; lowest platform joint "
                 f"{w['base_clearance']['value']:.1f} mm above the base."]
         if lim["violated"]:
@@ -218,7 +220,8 @@ def _fmt(value, spec=".4f"):
 
 
 def pose_document(check, hexapod):
-    """Return the ``tracker tolerances --pose`` document of one pose's :class:`~tracker.hexapod.validate.PoseValidation`."""
+    """Return the ``tracker tolerances --pose`` document of one pose's
+    :class:`~tracker.hexapod.validate.PoseValidation`."""
     from tracker.hexapod.limits import flag_names
     from tracker.hexapod.validate import MARGINS
 
@@ -255,12 +258,14 @@ def pose_text(doc):
                   "flags"],
                  [[leg["leg"], f"{leg['length_mm']:.2f}", f"{leg['base_joint_angle_deg']:.2f}",
                    f"{leg['platform_joint_angle_deg']:.2f}", f"{leg['leg_clearance_mm']:.1f}",
-                   f"{leg['platform_joint_height_mm']:.1f}", " ".join(leg["flag_names"]) or "-"] for leg in doc["legs"]],
+                   f"{leg['platform_joint_height_mm']:.1f}", " ".join(leg["flag_names"]) or "-"]
+                  for leg in doc["legs"]],
                  "rrrrrrl")
     margins = table(["limit", "margin", "unit"], [[name, _fmt(m["value"], ".4g"), m["unit"]]
                                                   for name, m in doc["margins"].items()], "lrl")
-    tail = (f"Jacobian condition {_fmt(doc['condition'], '.2f')}; boresight error {_fmt(doc['pointing_error_mrad'])} mrad "
-            f"(actuators), {_fmt(doc['pointing_error_with_geometry_mrad'])} mrad with the geometric errors, against "
+    tail = (f"Jacobian condition {_fmt(doc['condition'], '.2f')}; "
+            f"boresight error {_fmt(doc['pointing_error_mrad'])} mrad (actuators), "
+            f"{_fmt(doc['pointing_error_with_geometry_mrad'])} mrad with the geometric errors, against "
             f"{doc['orientation_budget_mrad']:.4f} mrad (eq. 23).")
     return "\n".join([head, legs, tail, "Margins to the limits (negative: violated by that much):", margins])
 
@@ -529,14 +534,16 @@ def design_text(doc):
     out = [
         f"tracker design: workspace {ws['kind']} (beta <= {ws['beta_max_deg']:g} deg"
         + (f"; {ws['passes']} pass(es) from {ws['start_utc']} to {ws['end_utc']}, {ws['pass_samples']} directions"
-           if ws["passes"] else "") + f"); convention {doc['orientation']}; actuators +-{doc['actuator_tolerance_mm']:g} mm; "
+           if ws["passes"] else "") + f"); convention {doc['orientation']}; "
+        f"actuators +-{doc['actuator_tolerance_mm']:g} mm; "
         f"budget {doc['orientation_budget_mrad']:.4f} mrad (eq. 23).",
     ]
     s = doc["search"]
     searched = ", ".join(f"{_VARIABLE_LABELS[v].split(' [')[0]} in [{doc['variables']['bounds'][v][0]:g}, "
                          f"{doc['variables']['bounds'][v][1]:g}]" for v in doc["variables"]["searched"])
     out.append(f"Searched {searched or 'nothing (every variable fixed)'}: differential evolution, seed {s['seed']}, "
-               f"{s['population']} candidates x {s['generations']} generations + Nelder-Mead ({s['evaluations']} designs; "
+               f"{s['population']} candidates x {s['generations']} generations + "
+               f"Nelder-Mead ({s['evaluations']} designs; "
                f"{s['search_poses']} cone poses each on the search grid, {s['refine_poses']} on the refinement's).")
     rows = [[_VARIABLE_LABELS[name], f"{before['design'][name]:.4f}", f"{after['design'][name]:.4f}"]
             for name in _VARIABLE_LABELS if name in ("base_radius", "platform_radius", "base_joint_offset",
@@ -567,8 +574,8 @@ def design_text(doc):
              f"{100 * a['fraction_within_budget_with_geometry']:.2f} %", "the goal: 100 %"],
             ["worst boresight error [mrad]", b and _cell(b["worst_pointing_mrad"], ".3f"),
              _cell(a["worst_pointing_mrad"], ".3f"), f"budget {doc['orientation_budget_mrad']:.4f}"],
-            ["  95th percentile [mrad]", b and _cell(b["p95_pointing_mrad"], ".3f"), _cell(a["p95_pointing_mrad"], ".3f"),
-             ""],
+            ["  95th percentile [mrad]", b and _cell(b["p95_pointing_mrad"], ".3f"),
+             _cell(a["p95_pointing_mrad"], ".3f"), ""],
             ["worst, + geometric errors [mrad]", b and _cell(b["worst_pointing_with_geometry_mrad"], ".3f"),
              _cell(a["worst_pointing_with_geometry_mrad"], ".3f"), ""],
             ["  95th percentile [mrad]", b and _cell(b["p95_pointing_with_geometry_mrad"], ".3f"),
@@ -578,7 +585,8 @@ def design_text(doc):
             ["leg lengths needed [mm]", b and "{:.1f}-{:.1f}".format(*b["leg_length_range_mm"]),
              "{:.1f}-{:.1f}".format(*a["leg_length_range_mm"]), "stroke {:g}-{:g}".format(*lim["stroke_mm"])],
             ["largest base joint angle [deg]", b and f"{b['max_base_joint_angle_deg']:.2f}",
-             f"{a['max_base_joint_angle_deg']:.2f}", f"cone {lim['base_joint_max_deg']:g} ({lim['base_joint_axis']} axis)"],
+             f"{a['max_base_joint_angle_deg']:.2f}",
+             f"cone {lim['base_joint_max_deg']:g} ({lim['base_joint_axis']} axis)"],
             ["largest platform joint angle [deg]", b and f"{b['max_platform_joint_angle_deg']:.2f}",
              f"{a['max_platform_joint_angle_deg']:.2f}",
              f"cone {lim['platform_joint_max_deg']:g} ({lim['platform_joint_axis']} axis)"],
@@ -612,22 +620,23 @@ def design_text(doc):
     out.append(table(["part", "margin", "value", "unit", "relative"], margin_rows, "llrlr"))
     out.append(f"Binding: {', '.join(doc['binding'])} (within 5 % of their scale, or the closest).")
     out.append("")
-    out.append(f"Proof, independent of the search: the library's pose validation on the {doc['proof']['verify_grid'][0]} x "
+    out.append("Proof, independent of the search: the library's pose validation on the "
+               f"{doc['proof']['verify_grid'][0]} x "
                f"{doc['proof']['verify_grid'][1]} grid above (the search's: {s['search_poses']} cone poses a design, "
                f"{s['refine_poses']} in its refinement) and every sample of the passes, the actuator box's worst case "
                "exact over its vertices; and the exact kinematics (IK, then Newton FK of the erred legs):")
     for m in doc["proof"]["monte_carlo"]:
         what = "actuators and geometric errors" if m["with_geometry"] else "actuators"
         if m["skipped_poses"]:
-            out.append(f"  Monte Carlo, {what}: {m['skipped_poses']} random pose(s) near a singularity (condition above "
-                       "its limit) left out: the first-order bound means nothing there.")
+            out.append(f"  Monte Carlo, {what}: {m['skipped_poses']} random pose(s) near a singularity "
+                       "(condition above its limit) left out: the first-order bound means nothing there.")
         if not m["poses"]:
             continue
         out.append(f"  Monte Carlo, {what}: {m['poses']} random poses x {m['draws']} draws: largest error "
                    f"{m['max_error_mrad']:.4f} mrad against the first-order worst case {m['max_bound_mrad']:.4f} mrad "
                    f"(largest ratio {m['max_ratio']:.6f}); at the worst vertices exact/linear "
-                   f"{m['vertex_ratio_min']:.6f}-{m['vertex_ratio_max']:.6f}, the difference x{m['second_order_scaling']:.2f} "
-                   "when the errors halve (second order).")
+                   f"{m['vertex_ratio_min']:.6f}-{m['vertex_ratio_max']:.6f}, "
+                   f"the difference x{m['second_order_scaling']:.2f} when the errors halve (second order).")
     out.append("")
     if doc["feasible"]:
         out.append("No hard limit violated by the design over the workspace. "

@@ -829,11 +829,13 @@ def _assessment(part, problem, candidate, v, speed, acceleration, coverage, maps
     limits = problem.hexapod.limits
     budget = problem.hexapod.budget.orientation_rad
     metrics = {
-        "error": np.array([np.max(v.pointing_error_rad)]), "total": np.array([np.max(v.pointing_error_with_geometry_rad)]),
+        "error": np.array([np.max(v.pointing_error_rad)]),
+        "total": np.array([np.max(v.pointing_error_with_geometry_rad)]),
         "condition": np.array([np.max(v.condition)]), "length_min": np.array([v.length_m.min()]),
         "length_max": np.array([v.length_m.max()]), "base_angle": np.array([v.joints.base_angle_rad.max()]),
         "platform_angle": np.array([v.joints.platform_angle_rad.max()]),
-        "nearest": np.array([v.joints.nearest_leg_m.min()]), "height": np.array([v.joints.platform_joint_height_m.min()]),
+        "nearest": np.array([v.joints.nearest_leg_m.min()]),
+        "height": np.array([v.joints.platform_joint_height_m.min()]),
         "speed": np.array([np.nan if speed is None else speed]),
         "acceleration": np.array([np.nan if acceleration is None else acceleration]),
     }

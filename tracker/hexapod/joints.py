@@ -78,7 +78,8 @@ def segment_distance_m(p0, p1, q0, q1):
     Closed form (:func:`_closest_parameters`), the gap taken from the closest points themselves (not from
     the products), so that crossing segments give 0 to rounding.
 
-    >>> float(segment_distance_m(np.array([0., 0, 0]), np.array([1., 0, 0]), np.array([0.5, -1, 1]), np.array([0.5, 1, 1])))
+    >>> float(segment_distance_m(np.array([0., 0, 0]), np.array([1., 0, 0]),
+    ...                          np.array([0.5, -1, 1]), np.array([0.5, 1, 1])))
     1.0
     """
     p0, p1, q0, q1 = (np.asarray(v, dtype=float) for v in (p0, p1, q0, q1))

@@ -274,7 +274,8 @@ def limits_analysis(hexapod, position_m, domain):
         base_joint_map_rad=per_pose["base_joint"][0].reshape(alpha.shape),
         platform_joint_map_rad=per_pose["platform_joint"][0].reshape(alpha.shape),
         leg_clearance_map_m=per_pose["leg_clearance"][0].reshape(alpha.shape), flags_map=flags.reshape(alpha.shape),
-        base_joint_max_rad=hexapod.limits.base_joint_max_rad, platform_joint_max_rad=hexapod.limits.platform_joint_max_rad)
+        base_joint_max_rad=hexapod.limits.base_joint_max_rad,
+        platform_joint_max_rad=hexapod.limits.platform_joint_max_rad)
 
 
 def security_factor(tolerance_m, required_m):

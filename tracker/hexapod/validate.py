@@ -60,7 +60,8 @@ class PoseValidation:
 
 
 def validate_poses(hexapod, alpha_rad, beta_rad, position_m=None, with_geometry=False):
-    """Return the :class:`PoseValidation` of poses ``(alpha, beta)`` ``(N,)`` of a :class:`~tracker.hexapod.platform.Hexapod`.
+    """Return the :class:`PoseValidation` of poses ``(alpha, beta)`` ``(N,)`` of a
+    :class:`~tracker.hexapod.platform.Hexapod`.
 
     ``position_m`` ``(3,)`` or ``(N, 3)`` defaults to the home position. The stroke margin is the
     smallest distance of a leg length to either end of the stroke; the cone margins are the limit less

@@ -5,7 +5,8 @@ inside, microradians in the recording and the summary):
 
 ==========================  =================================================================================
 ``hexapod_actuator``        worst boresight error with every leg anywhere within +-the actuator tolerance
-                            (the plan's ``pointing_error_rad``; :func:`~tracker.hexapod.boresight.actuator_pointing_error_rad`)
+                            (the plan's ``pointing_error_rad``;
+                            :func:`~tracker.hexapod.boresight.actuator_pointing_error_rad`)
 ``hexapod_geometry``        worst boresight error with every geometric parameter of ``[error_budget]`` (R_B, R_p,
                             the six theta_i and the six eta_i) anywhere within its tolerance, actuators exact:
                             the geometry part of :func:`~tracker.hexapod.boresight.pointing_generators` (the
@@ -236,8 +237,8 @@ def summarize_budget(budget, time_ns):
     value = out_terms[deciding]["max"]
     shown = "inf" if value is None else f"{value:.0f}"
     if fits:
-        verdict = (f"open-loop pointing from {source} and this hexapod fits the beam: the worst-case total stays within "
-                   f"the eq. (23) budget of {b * 1e6:.0f} urad at every sample; the largest term is {largest} "
+        verdict = (f"open-loop pointing from {source} and this hexapod fits the beam: the worst-case total stays "
+                   f"within the eq. (23) budget of {b * 1e6:.0f} urad at every sample; the largest term is {largest} "
                    f"({shown} urad, {100 * peaks.max() / b:.0f} % of the budget)")
     else:
         first = stretches[0]

@@ -77,13 +77,14 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
             f"condition up to {worst:.3g} > {limits.condition_max:g}): legs cannot hold the platform's attitude "
             "there (tracker tolerances maps where; a platform geometry without them is the cure)")
     if any(v.kind == "POINTING" for v in plan.violations):
-        warnings.append(f"the actuator tolerance of +-{hexapod.actuator_tolerance_m * 1e3:g} mm gives a boresight error "
-                        f"over the eq. (23) budget of {plan.orientation_budget_rad * 1e3:.4f} mrad in places")
+        warnings.append(f"the actuator tolerance of +-{hexapod.actuator_tolerance_m * 1e3:g} mm gives a boresight "
+                        f"error over the eq. (23) budget of {plan.orientation_budget_rad * 1e3:.4f} mrad in places")
     for kind in ("STROKE", "SPEED", "ACCELERATION", "TILT"):
         if counts.get(kind):
             warnings.append(f"{kind.lower()} limit violated ({counts[kind]} stretch(es))")
     for kind, what in (("BASE_JOINT", "base joint cone"), ("PLATFORM_JOINT", "platform joint cone"),
-                       ("COLLISION", "leg-leg clearance"), ("BASE_CLEARANCE", "platform joints' clearance above the base")):
+                       ("COLLISION", "leg-leg clearance"),
+                       ("BASE_CLEARANCE", "platform joints' clearance above the base")):
         if counts.get(kind):
             warnings.append(f"{what} violated ({counts[kind]} stretch(es))")
     if any(v.kind == "SUN" for v in plan.violations):

@@ -97,7 +97,7 @@ def describe_violation(v, hexapod, sun_exclusion_deg):
     >>> v = LimitViolation("STROKE", 1, 0, 2_500_000_000, 126, 1547.0, "mm", 1_000_000_000)
     >>> describe_violation(v, Hexapod(), 30.0)
     'STROKE leg 1 from 00:00:00.000Z to 00:00:02.500Z (2.500 s, 126 samples): worst length 1547.00 mm at 00:00:01.000Z, outside the stroke [550, 1400] mm'
-    """
+    """  # noqa: E501 (the expected output of the doctest is one line)
     lim = hexapod.limits
     what = {
         "STROKE": f"length {v.worst:.2f} mm at {_clock(v.worst_ns)}, outside the stroke [{lim.stroke_min_m * 1e3:g}, "
@@ -105,13 +105,15 @@ def describe_violation(v, hexapod, sun_exclusion_deg):
         "SPEED": f"speed {v.worst:.2f} mm/s at {_clock(v.worst_ns)}, above {lim.speed_max_m_s * 1e3:g} mm/s",
         "ACCELERATION": f"acceleration {v.worst:.1f} mm/s^2 at {_clock(v.worst_ns)}, above "
                         f"{lim.acceleration_max_m_s2 * 1e3:g} mm/s^2",
-        "TILT": f"tilt {v.worst:.3f} deg at {_clock(v.worst_ns)}, above beta_max {math.degrees(lim.beta_max_rad):g} deg",
+        "TILT": f"tilt {v.worst:.3f} deg at {_clock(v.worst_ns)}, above beta_max "
+                f"{math.degrees(lim.beta_max_rad):g} deg",
         "SINGULAR": f"Jacobian condition {v.worst:.4g} at {_clock(v.worst_ns)}, above {lim.condition_max:g} "
                     "(near-singular pose)",
         "POINTING": f"boresight error {v.worst:.3f} mrad at {_clock(v.worst_ns)}, over the eq. (23) budget "
-                    f"{hexapod.budget.orientation_rad * 1e3:.4f} mrad (actuators +-{hexapod.actuator_tolerance_m * 1e3:g} mm)",
-        "SUN": f"boresight {v.worst:.1f} deg from the Sun at {_clock(v.worst_ns)}, inside the {sun_exclusion_deg:g} deg "
-               "exclusion",
+                    f"{hexapod.budget.orientation_rad * 1e3:.4f} mrad "
+                    f"(actuators +-{hexapod.actuator_tolerance_m * 1e3:g} mm)",
+        "SUN": f"boresight {v.worst:.1f} deg from the Sun at {_clock(v.worst_ns)}, inside the "
+               f"{sun_exclusion_deg:g} deg exclusion",
         "BASE_JOINT": f"base joint angle {v.worst:.2f} deg at {_clock(v.worst_ns)}, beyond its "
                       f"{math.degrees(lim.base_joint_max_rad):g} deg cone (from the {lim.base_joint_axis.value} axis)",
         "PLATFORM_JOINT": f"platform joint angle {v.worst:.2f} deg at {_clock(v.worst_ns)}, beyond its "
@@ -123,8 +125,8 @@ def describe_violation(v, hexapod, sun_exclusion_deg):
                           f"{lim.base_clearance_m * 1e3:g} mm clearance",
     }[v.kind]
     seconds = (v.end_ns - v.start_ns) / 1e9
-    return (f"{v.kind} {v.where} from {_clock(v.start_ns)} to {_clock(v.end_ns)} ({seconds:.3f} s, {v.samples} samples): "
-            f"worst {what}")
+    return (f"{v.kind} {v.where} from {_clock(v.start_ns)} to {_clock(v.end_ns)} "
+            f"({seconds:.3f} s, {v.samples} samples): worst {what}")
 
 
 def _clock(ns):

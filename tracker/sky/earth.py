@@ -466,7 +466,8 @@ def check_coverage(earth, start_utc, end_utc, settings=None, allow_stale=False, 
     first = utc_of_mjd(table.first_mjd)
     if start_utc < first:
         raise EarthOrientationError(f"{earth.path or 'earth orientation'}: the table starts {first:%Y-%m-%d}, after "
-                                    f"{what or 'the start'} ({start_utc:%Y-%m-%dT%H:%MZ}): use a finals file that covers it")
+                                    f"{what or 'the start'} ({start_utc:%Y-%m-%dT%H:%MZ}): "
+                                    "use a finals file that covers it")
     result = coverage(earth, start_utc, end_utc)
     limit = settings.max_ut1_uncertainty_s if settings is not None else math.inf
     if result.ut1_sigma_s > limit and not allow_stale:
@@ -511,7 +512,8 @@ def coverage_note(result, earth, pointing_urad=None):
     if result.status is Status.MEASURED:
         return None, None
     effect = (f"{pointing_urad:.1f} urad of pointing at this pass's range and geometry" if pointing_urad is not None
-              else f"up to {ut1_pointing_bound_rad(result.ut1_sigma_s, 350e3) * 1e6:.1f} urad of pointing at 350 km range")
+              else f"up to {ut1_pointing_bound_rad(result.ut1_sigma_s, 350e3) * 1e6:.1f} urad of pointing "
+                   "at 350 km range")
     if result.status is Status.PREDICTED:
         return "note", (f"Earth orientation: the pass is{_beyond(result, earth)}, on Bulletin A predictions: UT1 "
                         f"1-sigma {result.ut1_sigma_s * 1e3:.2f} ms (the file's error column), {effect}")

@@ -119,7 +119,8 @@ def validate_tle_line(line, number, where):
     for (first, last), pattern, name in _LINE1_FIELDS if number == 1 else _LINE2_FIELDS:
         text = line[first - 1:last]
         if not re.fullmatch(pattern, text):
-            raise ElementsError(f"{where}: TLE line {number} columns {first}-{last} ({name}): not a valid number: {text!r}")
+            raise ElementsError(f"{where}: TLE line {number} columns {first}-{last} ({name}): "
+                                f"not a valid number: {text!r}")
     if not line[68].isdigit():
         raise ElementsError(f"{where}: TLE line {number} column 69 (checksum) must be a digit, got {line[68]!r}")
     expected = tle_checksum(line)
@@ -279,7 +280,8 @@ def select(element_sets, wanted, source):
         if len({e.catalog_number for e in element_sets}) == 1:
             return max(element_sets, key=lambda e: e.epoch_utc)
         names = ", ".join(label(e) for e in element_sets[:8])
-        raise ElementsError(f"{source}: holds {len(element_sets)} satellites ({names}{', ...' if len(element_sets) > 8 else ''}); "
+        raise ElementsError(f"{source}: holds {len(element_sets)} satellites "
+                            f"({names}{', ...' if len(element_sets) > 8 else ''}); "
                             "choose one with --satellite NAME|NUMBER")
     wanted = str(wanted).strip()
     if wanted.isdigit():

@@ -210,8 +210,8 @@ def sample_line_of_sight(observation, origin_utc, offset_s):
     """Return :class:`LineOfSight` with Skyfield evaluated at every one of ``offset_s``.
 
     The reference route: exact, and slow at high rates. Light time is solved by iteration on the
-    target's GCRS position at ``t -+ tau`` (:meth:`Target.gcrs_state_m`); aberration by the station's velocity is first order in v/c
-    (the second order is 1e-12 rad).
+    target's GCRS position at ``t -+ tau`` (:meth:`Target.gcrs_state_m`); aberration by the station's
+    velocity is first order in v/c (the second order is 1e-12 rad).
     """
     from skyfield.framelib import itrs
 

@@ -131,7 +131,8 @@ def refraction_uncertainty_rad(apparent_elevation_deg, weather, weather_configur
         relative = np.hypot(WEATHER_PRESSURE_SIGMA_MBAR / weather.pressure_mbar,
                             WEATHER_TEMPERATURE_SIGMA_K / (weather.temperature_c + 273.0))
     else:
-        relative = np.hypot(STANDARD_PRESSURE_SIGMA_FRACTION, STANDARD_TEMPERATURE_SIGMA_K / (weather.temperature_c + 273.0))
+        relative = np.hypot(STANDARD_PRESSURE_SIGMA_FRACTION,
+                            STANDARD_TEMPERATURE_SIGMA_K / (weather.temperature_c + 273.0))
     return np.hypot(np.minimum(REFRACTION_FORMULA_RAD, r), relative * r)
 
 

@@ -55,12 +55,13 @@ class OrbitUncertaintyModel:
       about a kilometer or so at epoch and it quickly degrades".
     * Along-track growth ``2000 m/day``, linear: Kahr, Montenbruck & O'Keefe, "Estimation and
       Analysis of Two-Line Elements for Small Satellites", J. Spacecraft and Rockets 50(2), 2013
-      (doi 10.2514/1.A32352; title and abstract checked, volume and DOI not): NORAD element sets of a 10 x 10 x 35 cm nanosatellite (CanX-2) and
-      two microsatellites, assessed against GPS precise orbits, show a "spread of five-day
-      along-track propagation errors" of 10 km. That spread is taken as the 1-sigma at 5 days
-      (conservative if it is a full range): ``sqrt(10000^2 - 470^2) / 5 = 2000 m/day``. One
-      anchor cannot separate linear from quadratic growth; it is put in the linear term, which is
-      what a mean-motion error of the element set gives and what dominates when drag is low.
+      (doi 10.2514/1.A32352; title and abstract checked, volume and DOI not): NORAD element sets of a
+      10 x 10 x 35 cm nanosatellite (CanX-2) and two microsatellites, assessed against GPS precise
+      orbits, show a "spread of five-day along-track propagation errors" of 10 km. That spread is taken
+      as the 1-sigma at 5 days (conservative if it is a full range):
+      ``sqrt(10000^2 - 470^2) / 5 = 2000 m/day``. One anchor cannot separate linear from quadratic
+      growth; it is put in the linear term, which is what a mean-motion error of the element set gives
+      and what dominates when drag is low.
     * Radial, cross-track: no growth. A mean-motion error that drifts 2 km/day along-track is a
       semi-major-axis error of ``(2/3) * 2000 / n = 15 m`` (``n`` ~ 92 rad/day), negligible
       against 100 m; orbit-plane errors stay bounded (they oscillate once per revolution).
