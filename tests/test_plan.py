@@ -361,7 +361,8 @@ def test_default_output_in_the_current_folder_and_no_progress_bar_off_a_terminal
     assert code == 0 and (tmp_path / "pass.mcap").stat().st_size > 0
     assert all(line.startswith("tracker: warning: ") for line in err.splitlines())  # no progress bar
     assert "\r" not in err
-    assert "Entry pose (pre-position here)" in out and "Wrote pass.mcap" in out
+    assert "Entry pose (the first tracked sample)" in out and "Wrote pass.mcap" in out
+    assert "Recorded rise to set, " in out and ", approach " in out
 
 
 @pytest.mark.parametrize("now, rise, note", [

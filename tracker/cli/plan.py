@@ -23,8 +23,8 @@ from tracker.exceptions import ConfigError, SettingError
 
 def add_parser(verbs):
     plan = verbs.add_parser("plan", help="plan one pass: leg trajectory with error envelopes -> MCAP",
-                            description="Plan a pass: the commanded leg trajectory over its trackable window, "
-                            "with error envelopes and limit checks, written to an MCAP file.")
+                            description="Plan a pass: the commanded leg trajectory from rise to set (park, "
+                            "approach, track, return), with error envelopes and limit checks, written to an MCAP file.")
     add_plan_options(plan)
     plan.add_argument("--out", metavar="FILE", default="pass.mcap", help="MCAP file to write (default pass.mcap)")
     plan.add_argument("--strict", action="store_true", help="exit with status 1 when any limit is violated")

@@ -316,6 +316,18 @@ def passes_text(passes, station, start, end, beta_max_rad):
 
 # --- tracker plan -------------------------------------------------------------------------------
 
+def _motion_line(summary):
+    """The platform's programme from rise to set: park, approach, track, return (:mod:`tracker.plan.motion`)."""
+    r, a, back, park = summary["recorded"], summary["approach"], summary["return"], summary["park_pose"]
+    clock = lambda text: text[11:]  # noqa: E731  (the time of an ISO 8601 UTC stamp)
+    legs = ", ".join(f"{v:.2f}" for v in park["length_mm"])
+    late = (f", tracking {a['tracking_delayed_s']:.2f} s late (the approach could not reach the window's start)"
+            if a["tracking_delayed_s"] > 0 else "")
+    return (f"Recorded rise to set, {r['samples']} samples: park (beta 0, legs [{legs}] mm) until "
+            f"{clock(a['start_utc'])}, approach {a['duration_s']:.2f} s{late}, track, return from "
+            f"{clock(back['start_utc'])} ({back['duration_s']:.2f} s), parked from {clock(back['parked_utc'])}.")
+
+
 def plan_text(summary, beta_max_rad, station, path, size, counts):
     """Return the short human summary of ``tracker plan``."""
     p = summary["pass"]
@@ -334,7 +346,8 @@ def plan_text(summary, beta_max_rad, station, path, size, counts):
         f"{p['max_elevation_deg']:.2f} deg, set {p['set_utc']} ({_coordinates(station)}).",
         f"Tracked (beta <= {math.degrees(beta_max_rad):g} deg): {t['start_utc']} to {t['end_utc']}, "
         f"{t['duration_s']:.2f} s, {t['samples']} samples at {t['rate_hz']:g} Hz; convention {summary['orientation']}.",
-        f"Entry pose (pre-position here): alpha {e['alpha_rad']:.6f} rad, beta {e['beta_rad']:.6f} rad, "
+        _motion_line(summary),
+        f"Entry pose (the first tracked sample): alpha {e['alpha_rad']:.6f} rad, beta {e['beta_rad']:.6f} rad, "
         f"legs [{legs}] mm.",
         f"Largest leg speed {at(summary['max_leg_speed_mm_s'], 'mm/s')}; acceleration "
         f"{at(summary['max_leg_acceleration_mm_s2'], 'mm/s^2')}.",

@@ -5,7 +5,7 @@ A controller's view of a plan (``tests/test_plan.py`` runs the same on a real re
     import tracker
     trj = tracker.read_trajectory("pass.mcap")
     trj.time_ns.shape, trj.length_mm.shape   # (N,), (N, 6): leg 1 in column 0
-    trj.length_mm[0]                         # the entry pose: pre-position here
+    trj.length_mm[0]                         # the park pose at rise; trj.phase says which phase
 
 Two routes give the same arrays (``tests/test_recording.py``). The fast one reads the chunks
 itself: it finds the leg and angle messages of each chunk through the chunk's message indexes,
