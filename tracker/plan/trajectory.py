@@ -203,6 +203,23 @@ def _pose_chunk(alpha, beta, position, hexapod):
             geometry_error, joints, bits)
 
 
+def distinct_poses(alpha_rad, beta_rad):
+    """Return ``(work, inverse)``: the samples whose pose differs from the previous sample's, and for every
+    sample the row among them that holds its pose (``values[work][inverse] == values``).
+
+    A park stretch holds one pose for minutes (half the samples of a long pass): its pose work is done
+    once. The platform's position is the home position throughout, so the angles are the pose.
+
+    >>> work, inverse = distinct_poses(np.array([0.0, 0.0, 0.0, 1.0, 2.0, 2.0]), np.zeros(6))
+    >>> work.tolist(), inverse.tolist()
+    ([0, 3, 4], [0, 0, 0, 1, 2, 2])
+    """
+    alpha, beta = np.asarray(alpha_rad), np.asarray(beta_rad)
+    new = np.ones(len(alpha), dtype=bool)
+    new[1:] = (alpha[1:] != alpha[:-1]) | (beta[1:] != beta[:-1])
+    return np.flatnonzero(new), np.cumsum(new) - 1
+
+
 def platform_angles(pointing_, station, reference_alpha_rad=None):
     """Return ``(alpha_rad, beta_rad)`` of the commanded boresight in the hexapod base frame (eq. 19, ERRATA 5)."""
     base = pointing_.commanded_enu @ station.base_from_enu().T
@@ -274,7 +291,9 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     sun_sep = _boresight_sun_separation(observation, origin, coarse, offsets_all, alpha, beta, station, interpolate)
     sun_sep[line.track] = sun_t[skipped:]  # the commanded direction itself while tracking
     position = np.asarray(hexapod.geometry.home_position_m, dtype=float)
-    n = len(alpha)
+    work, inverse = distinct_poses(alpha, beta)
+    work_alpha, work_beta = alpha[work], beta[work]
+    n = len(work)
     length, worst, rss = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
     condition, error, geometry_error = np.empty(n), np.empty(n), np.empty(n)
     base_angle, platform_angle, nearest, height = (np.empty((n, 6)) for _ in range(4))
@@ -294,11 +313,15 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
         jobs = []
         for start in range(0, n, CHUNK_SAMPLES):
             part = slice(start, min(start + CHUNK_SAMPLES, n))
-            jobs.append((part, pool.submit(_pose_chunk, alpha[part], beta[part], position, hexapod)))
+            jobs.append((part, pool.submit(_pose_chunk, work_alpha[part], work_beta[part], position, hexapod)))
             while len(jobs) > PENDING_CHUNKS:
                 collect(*jobs.pop(0))
         for part, job in jobs:
             collect(part, job)
+    if n < len(alpha):  # every sample gets the pose work of its distinct pose
+        (length, worst, rss, condition, error, geometry_error, base_angle, platform_angle, nearest, height,
+         joint_bits) = (values[inverse] for values in (length, worst, rss, condition, error, geometry_error,
+                                                       base_angle, platform_angle, nearest, height, joint_bits))
     velocity, acceleration = _derivatives(length, rate_hz)
     legs = leg_flags(length, velocity, acceleration, limits) | joint_bits
     poses = pose_flags(beta, condition, error, hexapod.budget.orientation_rad, sun_sep,
