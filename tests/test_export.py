@@ -1,5 +1,7 @@
 """Exports for controllers, each checked against the recording it came from."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -118,3 +120,61 @@ def test_export_needs_a_target_and_distinct_files(recording, tmp_path, capsys):
     code, _, err = run(capsys, "export", str(recording), "--csv", str(tmp_path / "a"), "--pvt", str(tmp_path / "a"))
     assert code == 2 and "must name different files" in err
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------- the numpy rows against csv.writer
+
+def _reference_rows(trajectory, rate_hz, kind):
+    """The straightforward rows: f-strings of the rounded values, as csv.writer is given them."""
+    from tracker.record.export import platform_rotation, resample_trajectory, uvw_from_rotation
+    from tracker.timeutil import iso_ns
+
+    c = resample_trajectory(trajectory, rate_hz)
+    t0 = int(c["time_ns"][0])
+    times = c["time_ns"].tolist()
+    fixed = lambda values, d: [f"{x:.{d}f}" for x in np.round(np.asarray(values, dtype=float), d).tolist()]  # noqa: E731
+    if kind == "csv":
+        within = np.asarray(c["within_limits"]).all(axis=1)
+        return [[iso_ns(ns), f"{(ns - t0) / 1e9:.9f}", str(c["phase"][i]), *fixed(c["length_mm"][i], 4),
+                 *fixed(c["velocity_mm_s"][i], 4), *fixed(c["acceleration_mm_s2"][i], 3),
+                 *[str(int(f)) for f in c["flags"][i]], str(int(c["pose_flags"][i])), str(int(within[i]))]
+                for i, ns in enumerate(times)]
+    if kind == "pvt":
+        previous = t0
+        rows = []
+        for i, ns in enumerate(times):
+            pairs = [x for leg in zip(fixed(c["length_mm"][i], 4), fixed(c["velocity_mm_s"][i], 4)) for x in leg]
+            rows.append([f"{(ns - t0) / 1e9:.9f}", f"{(ns - previous) / 1e9:.9f}", *pairs])
+            previous = ns
+        return rows
+    position = np.asarray(recorded_geometry(trajectory).home_position_m) * 1e3
+    u, v, w = uvw_from_rotation(platform_rotation(c["alpha_rad"], c["beta_rad"], c["yaw_rad"]))
+    angles = np.degrees(np.stack([u, v, w], -1))
+    return [[iso_ns(ns), f"{(ns - t0) / 1e9:.9f}", str(c["phase"][i]), *fixed(position, 6), *fixed(angles[i], 9)]
+            for i, ns in enumerate(times)]
+
+
+@pytest.mark.parametrize("rate", [None, 7.3])
+def test_the_rows_are_what_csv_writer_writes(recording, tmp_path, capsys, rate):
+    import csv
+    import io
+
+    trj = tracker.read_trajectory(recording)
+    velocity = trj.velocity_mm_s.copy()
+    velocity[0, :3] = [-0.00001, -0.0, 0.00004]  # rounds to -0.0000, -0.0000, 0.0000
+    trj = dataclasses.replace(trj, velocity_mm_s=velocity)
+    from tracker.record.export import write_poses, write_pvt, write_setpoints
+
+    for kind, write, header in (("csv", write_setpoints, SETPOINT_COLUMNS), ("pvt", write_pvt, PVT_COLUMNS),
+                                ("poses", write_poses, POSE_COLUMNS)):
+        path = tmp_path / f"{kind}.csv"
+        write(trj, path, rate)
+        text = path.read_text()
+        body = text[text.index(",".join(header) + "\n"):]
+        expected = io.StringIO()
+        out = csv.writer(expected, lineterminator="\n")
+        out.writerow(header)
+        out.writerows(_reference_rows(trj, rate, kind))
+        assert body == expected.getvalue(), kind
+    if rate is None:
+        assert ",-0.0000,-0.0000,0.0000," in (tmp_path / "csv.csv").read_text()

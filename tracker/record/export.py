@@ -26,6 +26,7 @@ import numpy as np
 from tracker.files import output_file
 from tracker.hexapod.attitude import rotation_matrix
 from tracker.linalg import hermite, knot_derivatives, rot_z
+from tracker.record.csvtext import fixed_column, string_column, utc_column, write_rows
 from tracker.timeutil import iso_ns
 
 LEGS = range(1, 7)
@@ -114,23 +115,18 @@ def _joints(trajectory):
     return geometry.base_joints_m(), geometry.platform_joints_m()
 
 
-def _write(path, comments, header, rows, inputs):
+def _write(path, comments, header, count, make_columns, inputs):
+    """Write the ``#`` comments, the header and ``count`` rows (:func:`tracker.record.csvtext.write_rows`)."""
     with output_file(path, text=True, inputs=inputs) as f:
         for line in comments:
             f.write(line + "\n")
-        out = csv.writer(f, lineterminator="\n")
-        out.writerow(header)
-        out.writerows(rows)
+        f.write(",".join(header) + "\n")
+        write_rows(f, count, make_columns)
 
 
-def _times(columns):
-    time_ns = columns["time_ns"]
-    t0 = int(time_ns[0])
-    return [iso_ns(ns) for ns in time_ns.tolist()], [f"{(ns - t0) / 1e9:.9f}" for ns in time_ns.tolist()]
-
-
-def _fixed(values, decimals):
-    return np.char.mod(f"%.{decimals}f", np.round(np.asarray(values, dtype=float), decimals))
+def _seconds(nanoseconds):
+    """Seconds of integer nanoseconds to 9 decimals, exact (what ``f"{ns / 1e9:.9f}"`` writes below ~1e6 s)."""
+    return fixed_column(np.asarray(nanoseconds, dtype=np.int64), 9, scaled=True)
 
 
 SETPOINT_COLUMNS = (["utc", "t_s", "phase"] + [f"length_mm_{i}" for i in LEGS] + [f"velocity_mm_s_{i}" for i in LEGS]
@@ -141,17 +137,22 @@ SETPOINT_COLUMNS = (["utc", "t_s", "phase"] + [f"length_mm_{i}" for i in LEGS] +
 def write_setpoints(trajectory, path, rate_hz=None, inputs=()):
     """Write the setpoint CSV (see the module docstring); return the number of rows."""
     c = resample_trajectory(trajectory, rate_hz)
-    utc, t_s = _times(c)
-    table = np.column_stack([np.array(utc), np.array(t_s), np.asarray(c["phase"]).astype(str),
-                             _fixed(c["length_mm"], 4), _fixed(c["velocity_mm_s"], 4),
-                             _fixed(c["acceleration_mm_s2"], 3), np.asarray(c["flags"]).astype(np.int64).astype(str),
-                             np.asarray(c["pose_flags"]).astype(np.int64).astype(str),
-                             np.asarray(c["within_limits"]).all(axis=1).astype(int).astype(str)])
+    time_ns = c["time_ns"]
+    within = np.asarray(c["within_limits"]).all(axis=1)
+
+    def columns(rows):
+        return [utc_column(time_ns[rows]), _seconds(time_ns[rows] - time_ns[0]),
+                string_column(np.asarray(c["phase"][rows]).astype(str)), fixed_column(c["length_mm"][rows], 4),
+                fixed_column(c["velocity_mm_s"][rows], 4), fixed_column(c["acceleration_mm_s2"][rows], 3),
+                fixed_column(np.asarray(c["flags"][rows]).astype(np.int64), 0),
+                fixed_column(np.asarray(c["pose_flags"][rows]).astype(np.int64), 0),
+                fixed_column(within[rows].astype(np.int64), 0)]
+
     comments = _comments(trajectory, "setpoints, one row per sample", SETPOINT_COLUMNS) + [
         "# units: mm, mm/s, mm/s^2; flags: 1 stroke, 2 speed, 4 acceleration (per leg); pose_flags: 8 tilt, "
         "16 near-singular, 32 pointing budget, 64 Sun (warning)"]
-    _write(path, comments, SETPOINT_COLUMNS, table.tolist(), inputs)
-    return len(table)
+    _write(path, comments, SETPOINT_COLUMNS, len(time_ns), columns, inputs)
+    return len(time_ns)
 
 
 PVT_COLUMNS = ["t_s", "dt_s"] + [f"{name}_{i}" for i in LEGS for name in ("position_mm", "velocity_mm_s")]
@@ -160,19 +161,23 @@ PVT_COLUMNS = ["t_s", "dt_s"] + [f"{name}_{i}" for i in LEGS for name in ("posit
 def write_pvt(trajectory, path, rate_hz=None, inputs=()):
     """Write the PVT table (see the module docstring); return ``(rows, max error in mm)`` of :func:`pvt_error_mm`."""
     c = resample_trajectory(trajectory, rate_hz)
-    seconds = (c["time_ns"] - c["time_ns"][0]) / 1e9
+    time_ns = np.asarray(c["time_ns"], dtype=np.int64)
+    seconds = (time_ns - time_ns[0]) / 1e9
     position, velocity = np.round(c["length_mm"], 4), np.round(c["velocity_mm_s"], 4)
-    pairs = np.stack([_fixed(position, 4), _fixed(velocity, 4)], axis=-1).reshape(len(seconds), 12)
-    dt = np.concatenate([[0.0], np.diff(seconds)])
-    table = np.column_stack([_fixed(seconds, 9), _fixed(dt, 9), pairs])
+    step_ns = np.concatenate([[0], np.diff(time_ns)])
+
+    def columns(rows):
+        pairs = np.stack([position[rows], velocity[rows]], axis=-1).reshape(-1, 12)  # leg by leg
+        return [_seconds(time_ns[rows] - time_ns[0]), _seconds(step_ns[rows]), fixed_column(pairs, 4)]
+
     error = pvt_error_mm(trajectory, seconds, position, velocity)
     comments = _comments(trajectory, "position-velocity-time points per leg; between consecutive points the "
                                      "controller runs the cubic that meets both positions and velocities",
                          PVT_COLUMNS) + [
         f"# units: s, mm, mm/s; the cubic through these points is within {error:.4f} mm of the recorded lengths "
         "at the recorded samples"]
-    _write(path, comments, PVT_COLUMNS, table.tolist(), inputs)
-    return len(table), error
+    _write(path, comments, PVT_COLUMNS, len(time_ns), columns, inputs)
+    return len(time_ns), error
 
 
 def pvt_error_mm(trajectory, knot_s, position_mm, velocity_mm_s):
@@ -218,23 +223,29 @@ def platform_rotation(alpha_rad, beta_rad, yaw_rad):
 def write_poses(trajectory, path, rate_hz=None, inputs=()):
     """Write the pose CSV (see the module docstring); return the number of rows."""
     c = resample_trajectory(trajectory, rate_hz)
-    utc, t_s = _times(c)
+    time_ns = c["time_ns"]
     geometry = recorded_geometry(trajectory)
     if geometry is None:
         from tracker.exceptions import RecordingError
 
         raise RecordingError("the recording does not say its platform geometry (metadata inputs.platform): no poses")
-    position = np.broadcast_to(np.asarray(geometry.home_position_m, dtype=float), (len(utc), 3))
+    position_mm = np.asarray(geometry.home_position_m, dtype=float) * 1e3
     u, v, w = uvw_from_rotation(platform_rotation(c["alpha_rad"], c["beta_rad"], c["yaw_rad"]))
-    table = np.column_stack([np.array(utc), np.array(t_s), np.asarray(c["phase"]).astype(str),
-                             _fixed(position * 1e3, 6), _fixed(np.degrees(np.stack([u, v, w], -1)), 9)])
+    angles_deg = np.degrees(np.stack([u, v, w], -1))
+
+    def columns(rows):
+        count = len(time_ns[rows])
+        return [utc_column(time_ns[rows]), _seconds(time_ns[rows] - time_ns[0]),
+                string_column(np.asarray(c["phase"][rows]).astype(str)),
+                fixed_column(np.broadcast_to(position_mm, (count, 3)), 6), fixed_column(angles_deg[rows], 9)]
+
     comments = _comments(trajectory, "platform poses, one row per sample", POSE_COLUMNS) + [
         "# x, y, z: the platform centre in the base frame (mm); u, v, w (deg): platform -> base rotation "
         "R = Rz(w) Ry(v) Rx(u), rotations about the base frame's fixed X, then Y, then Z axes",
         f"# base frame: origin at the base centre, z along the base normal; convention of the plan: "
         f"{trajectory.convention}"]
-    _write(path, comments, POSE_COLUMNS, table.tolist(), inputs)
-    return len(table)
+    _write(path, comments, POSE_COLUMNS, len(time_ns), columns, inputs)
+    return len(time_ns)
 
 
 def read_export(path):
