@@ -246,8 +246,8 @@ def test_budget_channel_summary_and_strict_budget(tmp_path, capsys):
 
 
 def test_a_budget_that_fits(tmp_path, capsys):
-    """The designed platform (config/designed-example.toml: no singular ring, joints within their cones), its
-    geometry calibrated away, fine actuators: it fits."""
+    """A designed platform (an earlier run of the command that makes config/designed-example.toml: no
+    singular ring, joints within their cones), its geometry calibrated away, fine actuators: it fits."""
     from tracker.cli.config import shipped_config_text
 
     text = (shipped_config_text().replace("base_radius_m = 1.5", "base_radius_m = 0.4836")
