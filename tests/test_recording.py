@@ -99,7 +99,9 @@ def test_chunks_do_not_overlap_in_time(recording):
 
 def _random_blocks(rng):
     """Blocks of (channel, times, payloads): two fixed-size channels at every sample, a variable-size one at
-    a tenth of them (ties with the others), and repeated times within one channel."""
+    a tenth of them (ties with the others), repeated times within one channel, and batches: 40 messages
+    of one channel at one time (as a live run records the setpoints sent together), which makes frames
+    too wide to code as one integer."""
     blocks, t = [], 0
     for size in (50, 1, 7, 120):
         times = t + np.arange(size, dtype=np.int64) * 1000
@@ -109,8 +111,10 @@ def _random_blocks(rng):
         some = times[::10]
         variable = [bytes(rng.integers(0, 256, int(rng.integers(0, 40)), dtype=np.uint8)) for _ in some]
         repeated = np.repeat(times[:3], 2)
+        batches = np.repeat(times[:2], 40)
+        batch_rows = rng.integers(32, 127, (len(batches), 17), dtype=np.uint8)
         blocks.append([(1, times, fixed_a), (2, times, fixed_b), (3, some, variable),
-                       (4, repeated, [b"x%d" % i for i in range(len(repeated))])])
+                       (4, repeated, [b"x%d" % i for i in range(len(repeated))]), (5, batches, batch_rows)])
     return blocks
 
 
@@ -118,7 +122,7 @@ def _write_both(rng, tmp_path):
     from mcap.writer import CompressionType, Writer
 
     blocks = _random_blocks(rng)
-    topics = {1: "/a", 2: "/b", 3: "/c", 4: "/d"}
+    topics = {1: "/a", 2: "/b", 3: "/c", 4: "/d", 5: "/e"}
     bulk_path, plain_path = tmp_path / "bulk.mcap", tmp_path / "plain.mcap"
     with open(bulk_path, "wb") as stream:
         bulk = BulkWriter(stream)

@@ -306,17 +306,41 @@ def _distinct(values):
     return values[np.concatenate([[True], values[1:] != values[:-1]])] if len(values) else values
 
 
-def _patterns(table, parts):
-    """Return the pattern number of each row of ``table`` (frames x slots of part numbers, -1 = none)."""
+def _patterns(part_of, starts, frame_of, slot, parts):
+    """Return ``(pattern_of, members)``: the pattern number of each frame and, per pattern, its parts in
+    order. ``part_of`` is the part of each message (sorted), ``starts`` each frame's first message.
+
+    A frame of up to a dozen messages (every frame of a plan) is coded as one integer, its parts as
+    the digits of a number, all at once; a wider one (a batch of setpoints sent at one time, hundreds of
+    messages) by the bytes of its parts through a dict, one frame at a time: a dense table of the
+    widest frame's size would be frames x hundreds, and sorting its rows takes tens of seconds.
+    """
     base = parts + 1
-    if table.shape[1] * np.log2(base) < 62:  # one integer per frame: its parts as the digits of a number
+    lengths = np.diff(np.concatenate([starts, [len(part_of)]]))
+    narrow = lengths * np.log2(base) < 62
+    pattern_of = np.empty(len(starts), dtype=np.int64)
+    members = []
+    if narrow.any():
+        width = int(lengths[narrow].max())
+        mine = narrow[frame_of]
+        rank = np.cumsum(narrow) - 1  # each narrow frame's row
+        table = np.full((int(narrow.sum()), width), -1, dtype=np.int64)
+        table[rank[frame_of[mine]], slot[mine]] = part_of[mine]
         code = np.zeros(len(table), dtype=np.int64)
-        for column in range(table.shape[1]):
+        for column in range(width):
             code = code * base + (table[:, column] + 1)
-        _, inverse = np.unique(code, return_inverse=True)
-    else:
-        _, inverse = np.unique(table, axis=0, return_inverse=True)
-    return inverse.reshape(-1)
+        _, first, inverse = np.unique(code, return_index=True, return_inverse=True)
+        pattern_of[narrow] = inverse.reshape(-1)
+        members = [[int(p) for p in table[row] if p >= 0] for row in first.tolist()]
+    if not narrow.all():
+        keys = {}
+        text = part_of.astype(np.int32).tobytes()
+        stops = starts + lengths
+        for frame in np.flatnonzero(~narrow).tolist():
+            key = text[4 * int(starts[frame]):4 * int(stops[frame])]
+            pattern_of[frame] = keys.setdefault(key, len(members) + len(keys))
+        members += [np.frombuffer(key, dtype=np.int32).tolist() for key in keys]
+    return pattern_of, members
 
 
 def _merge(parts, out, scratch):
@@ -343,9 +367,7 @@ def _merge(parts, out, scratch):
     starts = np.flatnonzero(np.concatenate([[True], times[1:] != times[:-1]]))
     frame_of = np.repeat(np.arange(len(starts)), np.diff(np.concatenate([starts, [n]])))
     slot = np.arange(n) - starts[frame_of]
-    table = np.full((len(starts), int(slot.max()) + 1), -1, dtype=np.int64)
-    table[frame_of, slot] = part_of
-    pattern_of = _patterns(table, len(parts))
+    pattern_of, members_of = _patterns(part_of, starts, frame_of, slot, len(parts))
     changes = np.flatnonzero(np.concatenate([[True], pattern_of[1:] != pattern_of[:-1], [True]]))
     first_frame, stop_frame = changes[:-1], changes[1:]
     run_pattern = pattern_of[first_frame]
@@ -356,7 +378,7 @@ def _merge(parts, out, scratch):
     assembled, direct, row_in_pattern, used = {}, {}, np.zeros(len(starts), dtype=np.int64), 0
     for k in _distinct(pattern_of).tolist():
         frames = np.flatnonzero(pattern_of == k)
-        members = [int(p) for p in table[frames[0]] if p >= 0]
+        members = members_of[k]
         if not all(parts[p].fixed for p in members):
             continue
         size = sum(int(parts[p].sizes[0]) for p in members)
