@@ -29,8 +29,8 @@ def test_controller_sim_serves_the_protocol_with_its_options_until_a_signal():
     process = subprocess.Popen(
         [sys.executable, "-m", "tracker", "controller-sim", "--listen", "127.0.0.1:0", "--capacity", "700",
          "--watchdog-ms", "250", "--lag-s", "0.05", "--name", "bench-1", "--stroke-mm", "500,1500",
-         "--initial-length-mm", "600,700,800,900,1000,1100", "--fault", "refuse-batch=1:FULL"],
-        cwd=ROOT, stderr=subprocess.PIPE, text=True)
+         "--initial-length-mm", "600,700,800,900,1000,1100", "--fault", "refuse-batch=1:FULL", "--json"],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         first = process.stderr.readline()
         assert "controller-sim bench-1 listening on" in first
@@ -50,6 +50,10 @@ def test_controller_sim_serves_the_protocol_with_its_options_until_a_signal():
         assert process.wait(10) == 0
         rest = process.stderr.read()
         assert "stopped (IDLE, fault 0)" in rest and "Traceback" not in rest
+        report = json.loads(process.stdout.read())  # --json: one document when it stops
+        assert report["name"] == "bench-1" and report["listen"] == f"127.0.0.1:{port}"
+        assert report["faults"] == ["refuse-batch=1"] and report["last_status"]["state"] == "IDLE"
+        assert report["last_status"]["level"] == 1 and report["last_status"]["length_mm"][0] == 600.0
     finally:
         if process.poll() is None:
             process.kill()

@@ -31,6 +31,8 @@ def add_parser(verbs):
     sim.add_argument("--initial-length-mm", metavar="L[,L2,...,L6]",
                      help="where the legs start: one length for all or six (default: mid-stroke)")
     sim.add_argument("--name", default="tracker-sim", help="the controller's name in its HELLO reply")
+    sim.add_argument("--json", action="store_true",
+                     help="when it stops, print one JSON document on stdout: its settings and last status")
     sim.set_defaults(run=run)
 
 
@@ -47,4 +49,8 @@ def run(args, out):
         if len(values) not in (1, 6):
             raise ConfigError(f"--initial-length-mm: expected one length or six, got {args.initial_length_mm!r}")
         options["initial_length_mm"] = floats(args.initial_length_mm, len(values), "--initial-length-mm")
+    if args.json:
+        from tracker.cli.render import dumps
+
+        options["on_stop"] = lambda report: print(dumps(report), file=out, flush=True)
     return run_controller_sim(args.listen, args.capacity, args.watchdog_ms, args.fault, args.lag_s, **options)

@@ -353,7 +353,7 @@ def plan_text(summary, beta_max_rad, station, path, size, counts):
         f"{at(summary['max_leg_acceleration_mm_s2'], 'mm/s^2')}.",
         f"Largest envelope: worst case {at(summary['max_envelope_worst_mm'], 'mm', 4)}, RSS "
         f"{at(summary['max_envelope_rss_mm'], 'mm', 4)}.",
-        f"Smallest stroke margin {at(summary['min_stroke_margin_mm'], 'mm')}; Sun: closest "
+        f"Smallest stroke margin {at(summary['min_stroke_margin_mm'], 'mm')}; Sun while tracking: closest "
         f"{summary['tracked_min_sun_separation_deg']:.1f} deg, margin {summary['sun_margin_deg']:+.1f} deg over the "
         f"{station.sun_exclusion_deg:g} deg exclusion.",
         f"Jacobian condition up to {at(summary['max_jacobian_condition'], '', 1)}; boresight error from +-"

@@ -305,12 +305,14 @@ class ControllerSim:
 
 
 def run_controller_sim(listen=f"127.0.0.1:{DEFAULT_PORT}", capacity=5000, watchdog_ms=500, faults=(), lag_s=0.02,
-                       *, log=None, stop_event=None, **core_options):
+                       *, log=None, stop_event=None, on_stop=None, **core_options):
     """Return the exit status of serving a :class:`ControllerSim` until SIGINT or SIGTERM (0) or a bind failure (1).
 
     ``listen`` is ``HOST:PORT``; ``faults`` are :class:`Fault` or their spellings (ConfigError for a
     bad one). Every event is one line to ``log`` (default: stderr). Signal handlers are installed
-    only when called from the main thread; ``stop_event`` also ends the serving.
+    only when called from the main thread; ``stop_event`` also ends the serving. ``on_stop(report)``
+    receives, after serving, a JSON-able dict: the controller's name, address, capacity, watchdog, lag,
+    faults and its last status (state, time, level, actual lengths, fault).
     """
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     host, port = parse_address(listen)
@@ -334,6 +336,12 @@ def run_controller_sim(listen=f"127.0.0.1:{DEFAULT_PORT}", capacity=5000, watchd
         sim.serve_forever(stop)
         status = sim.status()
         log(f"controller-sim: stopped ({status.state}, fault {status.fault or 0})")
+        if on_stop is not None:
+            on_stop({"name": sim.core.name, "listen": format_address(*sim.address), "capacity": capacity,
+                     "watchdog_ms": watchdog_ms, "lag_s": lag_s, "faults": [f"{f.kind}={f.count}" for f in faults],
+                     "last_status": {"state": status.state, "time_ns": status.time_ns, "level": status.level,
+                                     "length_mm": [float(v) for v in status.length_mm],
+                                     "fault": status.fault or "0"}})
         return 0
     finally:
         sim.close()

@@ -149,8 +149,9 @@ def write_setpoints(trajectory, path, rate_hz=None, inputs=()):
                 fixed_column(within[rows].astype(np.int64), 0)]
 
     comments = _comments(trajectory, "setpoints, one row per sample", SETPOINT_COLUMNS) + [
-        "# units: mm, mm/s, mm/s^2; flags: 1 stroke, 2 speed, 4 acceleration (per leg); pose_flags: 8 tilt, "
-        "16 near-singular, 32 pointing budget, 64 Sun (warning)"]
+        "# units: mm, mm/s, mm/s^2; flags (per leg): 1 stroke, 2 speed, 4 acceleration, 128 base joint cone, "
+        "256 platform joint cone, 512 collision with another leg, 1024 platform joint below the base clearance; "
+        "pose_flags: 8 tilt, 16 near-singular, 32 pointing budget, 64 Sun (warning)"]
     _write(path, comments, SETPOINT_COLUMNS, len(time_ns), columns, inputs)
     return len(time_ns)
 
