@@ -12,6 +12,7 @@ line end and the padding is removed. No field may contain a space, a comma, a qu
 
 import numpy as np
 
+from tracker.exceptions import RecordingError
 from tracker.record.jsonlayout import _write_numbers
 
 BLOCK_ROWS = 20_000  # rows formatted at a time (~5 MB of text each)
@@ -21,8 +22,8 @@ _SPACE, _COMMA, _NEWLINE = (np.uint8(ord(c)) for c in " ,\n")
 def fixed_column(values, decimals, scaled=False):
     """Return ``(N, k * (width + 1))`` bytes: ``values`` ``(N,)`` or ``(N, k)`` as fixed-point numbers, each
     followed by a comma (``decimals = 0``: integers). ``scaled``: the values are integers already
-    multiplied by ``10**decimals`` (nanoseconds as seconds: exact). Raises ValueError on a value that is
-    not finite.
+    multiplied by ``10**decimals`` (nanoseconds as seconds: exact). Raises
+    :class:`~tracker.exceptions.RecordingError` on a value that is not finite (a CSV of numbers has none).
 
     >>> bytes(fixed_column(np.array([[1.23456, -0.00001]]), 4)).decode()
     ' 1.2346,-0.0000,'
@@ -30,13 +31,13 @@ def fixed_column(values, decimals, scaled=False):
     ' 1.500000000,'
     """
     values = np.asarray(values)
-    values = values.reshape(len(values), -1)
+    values = values.reshape(len(values), -1) if values.ndim != 2 else values
     if np.issubdtype(values.dtype, np.integer) or values.dtype == bool:
         scaled = values.astype(np.int64) * (1 if scaled else 10**decimals)
         negative = scaled < 0
     else:
         if not np.all(np.isfinite(values)):
-            raise ValueError("a value that is not finite cannot be written")
+            raise RecordingError("the trajectory holds a value that is not finite: it cannot be exported")
         scaled = np.rint(values.astype(float) * 10.0**decimals)
         negative = np.signbit(scaled)  # -0.0 after rounding is written "-0.000", as Python does
         scaled = scaled.astype(np.int64)
