@@ -331,10 +331,10 @@ def test_history_errors_are_one_line(tmp_path, capsys, monkeypatch, args, messag
 
 def test_sorted_zonotope_maximum_and_reused_generators_are_the_hexapods_own(rng):
     from tracker.hexapod.attitude import rotation_matrix
-    from tracker.hexapod.boresight import boresight_rows, max_norm_over_box, pointing_generators
+    from tracker.hexapod.boresight import boresight_rows, geometry_generators, max_norm_over_box, pointing_generators
     from tracker.hexapod.envelopes import sensitivities
     from tracker.hexapod.kinematics import jacobian
-    from tracker.plan.budget import geometry_generators, max_norm_over_box_sorted
+    from tracker.plan.budget import max_norm_over_box_sorted
 
     for k in (1, 3, 6, 14, 20):
         g = rng.normal(size=(200, 2, k))

@@ -119,6 +119,23 @@ def actuator_pointing_error_rad(jac, boresight, actuator_tolerance_m):
     return np.where(np.isfinite(error), error, np.inf)
 
 
+def geometry_generators(sensitivity, across, budget):
+    """Return the 14 planar generators ``(N, 2, 14)`` of the boresight error of the geometric errors, rad.
+
+    ``sensitivity`` ``(N, 6, 9)`` (:func:`~tracker.hexapod.envelopes.sensitivities`), ``across`` ``(N, 2, 6)``
+    (:func:`boresight_rows`): ``-across @ G`` with ``G = dc/dg`` ``(N, 6 legs, 14)`` scaled by the
+    tolerances of ``(R_B, R_p, theta_1..6, eta_1..6)`` (each theta_i and eta_i moves its own leg only).
+    """
+    tol = budget.parameter_tolerances()
+    g = np.zeros((len(sensitivity), 6, 14))
+    g[:, :, 0] = sensitivity[..., 3] * tol[:, 3]
+    g[:, :, 1] = sensitivity[..., 4] * tol[:, 4]
+    legs = np.arange(6)
+    g[:, legs, 2 + legs] = sensitivity[..., 5] * tol[:, 5]
+    g[:, legs, 8 + legs] = sensitivity[..., 6] * tol[:, 6]
+    return -np.einsum("nal,nlk->nak", across, g)
+
+
 def pointing_generators(position_m, alpha_rad, beta_rad, convention, geometry, actuator_tolerance_m,
                         budget=None):
     """Return the planar generators ``(N, 2, k)`` of the boresight error, radians.
@@ -136,16 +153,7 @@ def pointing_generators(position_m, alpha_rad, beta_rad, convention, geometry, a
     generators = across * actuator_tolerance_m
     if budget is not None:
         sens, _ = sensitivities(position, alpha, beta, convention, geometry)
-        tol = budget.parameter_tolerances()
-        n = len(alpha)
-        # G: (N, 6 legs, 14 geometry parameters), each scaled by its tolerance
-        g = np.zeros((n, 6, 14))
-        g[:, :, 0] = sens[..., 3] * tol[:, 3]
-        g[:, :, 1] = sens[..., 4] * tol[:, 4]
-        legs = np.arange(6)
-        g[:, legs, 2 + legs] = sens[..., 5] * tol[:, 5]
-        g[:, legs, 8 + legs] = sens[..., 6] * tol[:, 6]
-        generators = np.concatenate([generators, -np.einsum("nal,nlk->nak", across, g)], axis=2)
+        generators = np.concatenate([generators, geometry_generators(sens, across, budget)], axis=2)
     return generators, jac
 
 

@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from tracker.hexapod.boresight import geometry_generators
 from tracker.hexapod.limits import windows
 from tracker.timeutil import iso_ns
 
@@ -110,30 +111,10 @@ def max_norm_over_box_sorted(generators):
     return np.max(np.hypot(vertices[:, 0], vertices[:, 1]), axis=1)
 
 
-def geometry_generators(sensitivity, across, budget):
-    """Return the 14 planar generators ``(N, 2, 14)`` of the boresight error of the geometric errors, rad.
-
-    ``sensitivity`` ``(N, 6, 9)`` (:func:`~tracker.hexapod.envelopes.sensitivities`), ``across`` ``(N, 2, 6)``
-    (:func:`~tracker.hexapod.boresight.boresight_rows`): ``-across @ G`` with ``G = dc/dg`` scaled by the
-    tolerances of ``(R_B, R_p, theta_1..6, eta_1..6)``, as
-    :func:`~tracker.hexapod.boresight.pointing_generators` builds them (reusing the plan's own
-    sensitivities and Jacobian instead of computing them again).
-    """
-    tol = budget.parameter_tolerances()
-    n = len(sensitivity)
-    g = np.zeros((n, 6, 14))
-    g[:, :, 0] = sensitivity[..., 3] * tol[:, 3]
-    g[:, :, 1] = sensitivity[..., 4] * tol[:, 4]
-    legs = np.arange(6)
-    g[:, legs, 2 + legs] = sensitivity[..., 5] * tol[:, 5]
-    g[:, legs, 8 + legs] = sensitivity[..., 6] * tol[:, 6]
-    return -np.einsum("nal,nlk->nak", across, g)
-
-
 def hexapod_geometry_error_rad(sensitivity, across, budget):
     """Return the worst boresight error ``(N,)`` of the ``[error_budget]`` geometric errors alone, rad.
 
-    The farthest point of the box of the 14 geometry generators (:func:`geometry_generators`,
+    The farthest point of the box of the 14 geometry generators (:func:`~tracker.hexapod.boresight.geometry_generators`,
     :func:`max_norm_over_box_sorted`), actuators exact. Infinite at a singular pose.
     """
     with np.errstate(all="ignore"):
