@@ -15,29 +15,20 @@ The whole plan with and without the budget is benchmarks/bench_plan.py (run it o
 import datetime as dt
 from pathlib import Path
 import sys
-import time
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-
-def best(function, repeat=3):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = function()
-        times.append(time.perf_counter() - t)
-    return min(times), out
+from timing import best  # noqa: E402
 
 
 def main():
     from tracker.cli.config import load_config
     from tracker.hexapod.attitude import rotation_matrix
-    from tracker.hexapod.boresight import boresight_rows, max_norm_over_box, pointing_generators
+    from tracker.hexapod.boresight import boresight_rows, geometry_generators, max_norm_over_box, pointing_generators
     from tracker.hexapod.envelopes import sensitivities
     from tracker.hexapod.kinematics import jacobian
-    from tracker.plan.budget import geometry_generators, max_norm_over_box_sorted, sky_terms
+    from tracker.plan.budget import max_norm_over_box_sorted, sky_terms
     from tracker.sky.earth import (
         EarthOrientationSettings,
         earth_orientation,

@@ -19,6 +19,8 @@ import sys
 import tempfile
 import time
 
+from timing import run_child
+
 ROOT = Path(__file__).resolve().parents[1]
 START = ["--start", "2026-12-14T00:00:00Z"]  # the shipped sample's epoch: its 14-day validity is the window
 QUICK = ["--population", "4", "--iterations", "8", "--verify-grid", "72,17", "--monte-carlo", "20"]
@@ -27,17 +29,8 @@ QUICK = ["--population", "4", "--iterations", "8", "--verify-grid", "72,17", "--
 def run(args, folder):
     """Run ``python -m tracker design ...``; return (seconds, peak RSS in MB, the JSON report, exit status)."""
     out = Path(folder) / "design.toml"
-    command = [sys.executable, "-m", "tracker", "design", *args, "--out", str(out), "--json"]
-    start = time.perf_counter()
-    child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
-    stdout = child.stdout.read()
-    stderr = child.stderr.read()
-    _, status, usage = os.wait4(child.pid, 0)
-    seconds = time.perf_counter() - start
-    code = os.waitstatus_to_exitcode(status)
-    if code not in (0, 1):
-        raise SystemExit(f"design failed: {stderr.decode()}")
-    return seconds, usage.ru_maxrss / 1024.0, json.loads(stdout), code
+    child = run_child([sys.executable, "-m", "tracker", "design", *args, "--out", str(out), "--json"], ROOT)
+    return child.seconds, child.peak_mb, json.loads(child.stdout), child.code
 
 
 EXAMPLE = ["--workspace", "both", *START, "--out", "config/designed-example.toml"]

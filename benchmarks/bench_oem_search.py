@@ -22,15 +22,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-
-def best(function, repeat=5):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = function()
-        times.append(time.perf_counter() - t)
-    return min(times), out
+from timing import best  # noqa: E402
 
 
 def write_oem(path, target, timescale, epoch):
@@ -85,9 +77,9 @@ def main():
             return np.einsum("ijn,nj->ni", itrs.rotation_at(t), r)
 
         oem.target.search_itrs_m(times(ts, epoch, offsets))  # the nodes of this hour, once
-        exact_s, _ = best(exact)
-        cheap_s, _ = best(lambda offsets=offsets: oem.target.search_itrs_m(times(ts, epoch, offsets)))
-        tle_s, _ = best(lambda n=n: search_elevation_deg(tle, epoch, np.linspace(3600.0, 7200.0, n)))
+        exact_s, _ = best(exact, repeat=5)
+        cheap_s, _ = best(lambda offsets=offsets: oem.target.search_itrs_m(times(ts, epoch, offsets)), repeat=5)
+        tle_s, _ = best(lambda n=n: search_elevation_deg(tle, epoch, np.linspace(3600.0, 7200.0, n)), repeat=5)
         print(f"  {n:5d} times: exact {exact_s * 1e3:7.2f} ms, search route {cheap_s * 1e3:6.2f} ms "
               f"({exact_s / cheap_s:4.1f}x); the TLE's whole search elevation {tle_s * 1e3:6.2f} ms")
 

@@ -14,7 +14,6 @@ Targets (README): 100 Hz under 2 s, 1 kHz under 10 s and 600 MB, at least 5x fas
 
 import argparse
 import json
-import os
 from pathlib import Path
 import subprocess
 import sys
@@ -23,6 +22,8 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's tracker, not the installed one
+from timing import run_child  # noqa: E402
+
 from scenario import write_scenario  # noqa: E402
 
 PASS = ["--start", "2026-12-14T00:00:00Z", "--pass", "5"]
@@ -31,17 +32,8 @@ ROOT = Path(__file__).resolve().parent.parent  # the checkout measured: its trac
 
 def run(args, out):
     """Run ``python -m tracker plan ...``; return (seconds, peak RSS in MB, file size in MB, summary, CPU seconds)."""
-    command = [sys.executable, "-m", "tracker", "plan", *args, "--out", str(out), "--json"]
-    start = time.perf_counter()
-    child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
-    stdout = child.stdout.read()
-    stderr = child.stderr.read()
-    _, status, usage = os.wait4(child.pid, 0)
-    seconds = time.perf_counter() - start
-    if os.waitstatus_to_exitcode(status) not in (0, 1):
-        raise SystemExit(f"plan failed: {stderr.decode()}")
-    return (seconds, usage.ru_maxrss / 1024.0, out.stat().st_size / 1e6, json.loads(stdout),
-            usage.ru_utime + usage.ru_stime)
+    child = run_child([sys.executable, "-m", "tracker", "plan", *args, "--out", str(out), "--json"], ROOT)
+    return child.seconds, child.peak_mb, out.stat().st_size / 1e6, json.loads(child.stdout), child.cpu_s
 
 
 def import_list(command, folder):

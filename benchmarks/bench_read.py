@@ -13,7 +13,6 @@ that wrote it; aim under 2 s and 600 MB.
 
 import argparse
 import json
-import os
 from pathlib import Path
 import subprocess
 import sys
@@ -23,20 +22,15 @@ import time
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's tracker, not the installed one
 from bench_plan import PASS, ROOT, import_list  # noqa: E402
+from timing import run_child  # noqa: E402
 
 from scenario import write_scenario  # noqa: E402
 
 
 def timed(command):
     """Run ``command`` in ROOT; return (wall seconds, CPU seconds, peak RSS in MB, stdout)."""
-    start = time.perf_counter()
-    child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
-    stdout, stderr = child.stdout.read(), child.stderr.read()
-    _, status, usage = os.wait4(child.pid, 0)
-    seconds = time.perf_counter() - start
-    if os.waitstatus_to_exitcode(status) not in (0, 1):
-        raise SystemExit(f"{' '.join(command)} failed: {stderr.decode()}")
-    return seconds, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0, stdout
+    child = run_child(command, ROOT)
+    return child.seconds, child.cpu_s, child.peak_mb, child.stdout
 
 
 def read(path, fast):

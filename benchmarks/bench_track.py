@@ -22,7 +22,6 @@ write them) against decoding, walking and encoding the message (its fallback).
 
 import argparse
 import json
-import os
 from pathlib import Path
 import subprocess
 import sys
@@ -31,6 +30,8 @@ import time
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(Path(__file__).resolve().parent), str(ROOT)]  # this checkout's tracker, not an installed one
+from timing import run_child as timed_child  # noqa: E402
+
 from scenario import write_scenario  # noqa: E402
 
 PASS = ["--start", "2026-12-14T00:00:00Z", "--pass", "5"]
@@ -82,14 +83,9 @@ def child(kind, source, out, config, tle, rate):
 
 
 def run_child(*argv):
-    command = [sys.executable, str(Path(__file__).resolve()), "--child", *map(str, argv)]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT)
-    stdout, stderr = process.stdout.read(), process.stderr.read()
-    _, status, usage = os.wait4(process.pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"child failed: {stderr.decode()}")
-    result = json.loads(stdout.splitlines()[-1])
-    return result["seconds"], result["messages"], usage.ru_maxrss / 1024.0
+    child = timed_child([sys.executable, str(Path(__file__).resolve()), "--child", *map(str, argv)], ROOT, ok=(0,))
+    result = json.loads(child.stdout.splitlines()[-1])
+    return result["seconds"], result["messages"], child.peak_mb
 
 
 def stamps(source):
