@@ -83,3 +83,24 @@ def test_icalendar_text_folds_to_75_octets_and_reads_back(text):
     assert all(len(part) <= 75 for part in line.encode("utf-8").split(b"\r\n"))
     event = icalendar.Event.from_ical(b"BEGIN:VEVENT\r\n" + line.encode("utf-8") + b"END:VEVENT\r\n")
     assert str(event["DESCRIPTION"]) == text.replace("\r\n", "\n").replace("\r", "\n")
+
+
+def test_a_station_keeps_what_its_config_says_and_its_table_does_not(tmp_path):
+    """A calibrated station config's mount alignment and mask stay when the stations file names the station
+    (the stations file replaced [station] wholesale before: mount 0, a campaign plan 0.19 mm off `tracker plan`)."""
+    from tracker.cli.campaign_inputs import read_stations
+    from tracker.cli.config import load_config
+
+    site = tmp_path / "site.toml"
+    site.write_text('[station]\nname = "Site"\nlatitude_deg = 37.2\nlongitude_deg = -2.5\nheight_m = 2168\n'
+                    'mount_yaw_deg = -0.0096\nmount_tilt_deg = 0.0168\nmount_tilt_azimuth_deg = 212.6\n'
+                    'elevation_mask_deg = 15\n')
+    stations = tmp_path / "stations.toml"
+    stations.write_text('[[station]]\nname = "Site"\nlatitude_deg = 37.2\nlongitude_deg = -2.5\nheight_m = 2168\n'
+                        'config = "site.toml"\n\n[[station]]\nname = "Moved"\nlatitude_deg = 37.3\n'
+                        'longitude_deg = -2.5\nheight_m = 2168\nelevation_mask_deg = 20\nconfig = "site.toml"\n')
+    (same, same_config, _), (moved, moved_config, _) = read_stations(stations, load_config(str(site)))
+    written = load_config(str(site))
+    assert same == written.station and same_config is not None and same_config.station == written.station
+    assert (moved.mount_yaw_deg, moved.mount_tilt_deg, moved.mount_tilt_azimuth_deg) == (-0.0096, 0.0168, 212.6)
+    assert moved.elevation_mask_deg == 20 and moved.latitude_deg == 37.3 and moved_config.station == moved

@@ -3,7 +3,8 @@ configuration per station, with every error named ``FILE:LINE: station[i].key: .
 
 A station's table has the keys of a configuration's ``[station]`` (read by the same metadata, units and
 ranges: :mod:`tracker.cli.config`) and an optional ``config = "FILE"`` (relative to the stations file):
-that station's configuration, else ``--config``. The station replaces the configuration's ``[station]``;
+that station's configuration, else ``--config``. The station's keys replace those of the configuration's
+``[station]``, key by key (what the table does not write, e.g. a calibrated mount alignment, is kept);
 when it is the same station (equal in every setting) the configuration is used as it is, so that a
 plan of the campaign is byte for byte the plan ``tracker plan --config FILE`` writes.
 """
@@ -41,6 +42,17 @@ class _StationErrors(_Errors):
         where = f"{self.source}:{line}" if line else self.source
         name = shown(".".join((f"station[{self.block + 1}]",) + tuple(path[1:]) + ((key,) if key else ())), 120)
         (self.warnings if warning else self.found).append((line or 0, f"{where}: {name}: {message}"))
+
+
+def _inherited(station, table, base):
+    """``station`` with every setting its table does not write taken from ``base`` (the ``[station]`` of
+    its configuration): a calibrated mount alignment, the mask, the weather stay what that file says, as
+    ``tracker plan --station`` keeps them."""
+    from dataclasses import replace
+
+    kept = {name: getattr(base, name) for name, spec in specs(Station).items()
+            if spec.key not in table and not any(old in table for old in spec.deprecated)}
+    return replace(station, **kept)
 
 
 def read_stations(path, default_config, load=load_config):
@@ -114,6 +126,7 @@ def read_stations(path, default_config, load=load_config):
         errors_all += errors.found
         if station is not None and not errors.found:
             config = config or default_config
+            station = _inherited(station, table, config.station)
             if station != config.station:
                 config = config.overridden(f"[station] of {where}", station=station)
             found.append((station, config, where))
