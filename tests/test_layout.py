@@ -286,3 +286,17 @@ def test_document_is_not_shared_state(doc):
     before = copy.deepcopy(doc)
     layout_document()["configById"]["Plot!leg-lengths"]["paths"].clear()
     assert layout_document() == before
+
+
+@pytest.mark.parametrize("url, lacks", [("http://example.com/tiles", "lacks {z}, {x}, {y}"),
+                                        ("https://t.example/{z}/{x}.png", "lacks {y}"),
+                                        ("file:///tiles/{z}/{x}/{y}.png", "not a tile URL")])
+def test_a_tile_url_without_its_placeholders_is_one_line(tmp_path, capsys, url, lacks):
+    """Accepted and written into the layout before (a map with no tiles in the viewer)."""
+    from helpers import run
+
+    out = tmp_path / "layout.json"
+    status, _, err = run(capsys, "layout", "--tile-url", url, "--out", str(out))
+    err = err.strip()
+    assert status == 2
+    assert lacks in err and err.count("\n") == 0 and not out.exists()

@@ -78,7 +78,8 @@ def _platform(args, trajectory):
         warn(config.warnings)
         known, differ = same_platform(trajectory, config.hexapod)
         if differ:
-            warn([f"{args.recording} was planned for another platform (its {' and '.join(differ)} differ from "
+            verb = "differs" if len(differ) == 1 else "differ"
+            warn([f"{args.recording} was planned for another platform (its {' and '.join(differ)} {verb} from "
                   f"{args.config}'s): the re-check uses {args.config}'s"], "note")
         return config.hexapod, f"the platform of {args.config}"
     hexapod = recorded_hexapod(trajectory)

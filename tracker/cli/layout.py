@@ -25,9 +25,16 @@ def run(args, out):
     from tracker.exceptions import ConfigError
     from tracker.files import write_output
     from tracker.record.layout import OSM_TILE_URL, layout_document
+    from tracker.text import shown
 
     check_outputs(args, None, [("--out", args.out)])
     tile_url = OSM_TILE_URL if args.tile_url is None else (None if args.tile_url.lower() == "none" else args.tile_url)
+    if tile_url is not None:
+        missing = [part for part in ("{z}", "{x}", "{y}") if part not in tile_url]
+        if missing or not tile_url.lower().startswith(("http://", "https://")):
+            raise ConfigError(f"--tile-url {shown(tile_url, 100, quote=True)}: not a tile URL (http:// or https://, "
+                              f"with {{z}}/{{x}}/{{y}}{'; lacks ' + ', '.join(missing) if missing else ''}), or "
+                              "'none' for the app's built-in map")
     document = layout_document(tile_url=tile_url)
     text = json.dumps(document, indent=2) + "\n"
     if args.out is None:

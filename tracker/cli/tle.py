@@ -98,4 +98,7 @@ def run_synth(args, out):
                      "out": args.out}), file=out)
     elif not args.out:
         out.write(text)
+    else:
+        print(f"Wrote {shown(args.out)} ({shown(args.name)}: {args.altitude_km:g} km, {inclination_deg:.3f} deg)",
+              file=out)
     return 0
