@@ -1,7 +1,8 @@
 """Benchmark the two message encodings (issue 17 item 2): the ten-minute pass of benchmarks/scenario.py planned
 as JSON and as protobuf, then `read_trajectory` of each, alternately, in fresh processes. Each run is timed
 whole (imports included): wall, CPU (user + system, all threads), the child's peak RSS, and the bytes of the
-arrays read_trajectory returns (what the peak is measured against).
+arrays read_trajectory returns (what the peak is measured against); and the call alone (wall and the
+process's CPU around read_trajectory), from which the samples/s.
 
     python benchmarks/bench_encoding.py                 # 1 kHz, 3 reads of each encoding, alternately
     python benchmarks/bench_encoding.py --rates 100 1000 --repeat 5
@@ -24,8 +25,9 @@ from timing import run_child  # noqa: E402
 from scenario import write_scenario  # noqa: E402
 
 ENCODINGS = ("json", "protobuf")
-_READ = ("import numpy as np, tracker.record.read as r; t = r.read_trajectory({path!r}); "
-         "print(len(t.time_ns), sum(v.nbytes for v in vars(t).values() if isinstance(v, np.ndarray)))")
+_READ = ("import time, numpy as np, tracker.record.read as r; w, c = time.perf_counter(), time.process_time(); "
+         "t = r.read_trajectory({path!r}); w, c = time.perf_counter() - w, time.process_time() - c; "
+         "print(len(t.time_ns), sum(v.nbytes for v in vars(t).values() if isinstance(v, np.ndarray)), w, c)")
 
 
 def main():
@@ -51,16 +53,19 @@ def main():
             for k in range(args.repeat):
                 for encoding in ENCODINGS:
                     child = run_child([sys.executable, "-c", _READ.format(path=str(paths[encoding]))], ROOT)
-                    count, array_bytes = map(int, child.stdout.split())
-                    runs[encoding].append((child.seconds, child.cpu_s, child.peak_mb))
+                    words = child.stdout.split()
+                    count, array_bytes, call_s, call_cpu_s = int(words[0]), int(words[1]), *map(float, words[2:])
+                    runs[encoding].append((child.seconds, child.cpu_s, child.peak_mb, call_s, call_cpu_s))
                     print(f"{'':>6}  {'read_trajectory ' + encoding:<30} {child.seconds:>7.2f}s {child.cpu_s:>7.2f}s "
-                          f"{child.peak_mb:>6.0f}MB   run {k + 1}: {count / child.seconds / 1e6:.2f} M samples/s, "
-                          f"arrays {array_bytes / 1e6:.0f} MB")
+                          f"{child.peak_mb:>6.0f}MB   run {k + 1}: the call {call_s:.2f}s wall {call_cpu_s:.2f}s CPU, "
+                          f"{count / call_s / 1e6:.2f} M samples/s; arrays {array_bytes / 1e6:.0f} MB")
             print(f"{'':>6}  medians of {args.repeat} ({count} samples, arrays {array_bytes / 1e6:.0f} MB)")
             for encoding, values in runs.items():
-                wall, cpu, peak = (statistics.median(v[i] for v in values) for i in range(3))
+                wall, cpu, peak, call_s, call_cpu_s = (statistics.median(v[i] for v in values) for i in range(5))
                 print(f"{'':>6}  {'read_trajectory ' + encoding:<30} {wall:>7.2f}s {cpu:>7.2f}s {peak:>6.0f}MB   "
-                      f"{count / wall / 1e6:.2f} M samples/s, peak {peak * 1e6 / array_bytes:.2f} x the arrays")
+                      f"the call {call_s:.2f}s wall {call_cpu_s:.2f}s CPU: {count / call_s / 1e6:.2f} M samples/s "
+                      f"({count / call_cpu_s / 1e6:.2f} per CPU second), "
+                      f"peak {peak * 1e6 / array_bytes:.2f} x the arrays")
 
 
 if __name__ == "__main__":

@@ -376,3 +376,47 @@ def test_patched_messages_are_the_librarys_messages(times, seed):
 def test_varint_lengths():
     values = np.array([0, 1, 127, 128, 16383, 16384, 2**28 - 1, 2**28, 999_999_999])
     assert varint_length(values).tolist() == [0, 1, 1, 2, 2, 3, 4, 5, 5]
+
+
+# ---------------------------------------------------------------- a new channel: one declaration, or a clear error
+
+def test_a_new_message_is_one_declaration(monkeypatch):
+    """A channel of tracker's own (issue 16's /acquisition/scan, say) is one Message in MESSAGES: the JSON Schema,
+    the protobuf descriptor in the recording's schema, tracker.proto and both encoders follow from it."""
+    from tracker.record import channels
+
+    scan = Message("tracker.AcquisitionScan", (Field("t_s", decimals=6), Field("offset_urad", size=2, decimals=3),
+                                               Field("pattern", "enum", choices=("spiral", "raster"))),
+                   {"fov_mrad": "float"}, {"offset_urad": "scan offset from the predicted track"}, "/acquisition/scan")
+    monkeypatch.setitem(channels.MESSAGES, scan.name, scan)
+    assert channels.declared(scan.name, {"fov_mrad": 2.0}) is scan
+    cls = message_classes(schema_bytes(channels.MESSAGES.values()))[scan.name]
+    assert [f.name for f in cls.DESCRIPTOR.fields] == ["t_s", "offset_urad", "pattern", "fov_mrad"]
+    assert "message AcquisitionScan {" in descriptors.proto_text(channels.MESSAGES.values())
+    columns = {"t_s": np.array([0.5]), "offset_urad": np.array([[1.25, -3.5]]), "pattern": np.array([1])}
+    parsed = cls.FromString(bytes(encode_rows(scan, columns, {"fov_mrad": 2.0})[0]))
+    assert (parsed.t_s, list(parsed.offset_urad), parsed.pattern, parsed.fov_mrad) == (0.5, [1.25, -3.5], 1, 2.0)
+
+
+def test_an_undeclared_message_or_a_json_channel_in_a_protobuf_plan_is_an_error_that_names_it(monkeypatch, tmp_path):
+    from tracker.record import channels
+
+    with pytest.raises(ValueError, match=r"tracker\.AcquisitionScan: not declared in tracker\.record\.channels"):
+        channels.declared("tracker.AcquisitionScan")
+    with pytest.raises(ValueError, match=r"tracker\.HexapodLegs: constants \['x'\] are not the declared"):
+        channels.declared("tracker.HexapodLegs", {"x": 1})
+    with pytest.raises(ValueError, match=r"foxglove\.Nope: not one of Foxglove's protobuf schemas"):
+        descriptors.foxglove_schema_bytes("foxglove.Nope")
+    json_channel = channels.Channel("/acquisition/scan", "tracker.AcquisitionScan", b"{}", np.zeros(1, np.int64),
+                                    lambda lo, hi, plain: [b"{}"], "1 Hz")
+    with pytest.raises(ValueError, match=r"/acquisition/scan: a json channel \(tracker\.AcquisitionScan\) in a "
+                                         r"protobuf plan: declare its message"):
+        channels._all_in("protobuf", [json_channel])
+    assert channels._all_in("json", [json_channel]) == [json_channel]
+    # the plan itself: a declaration missing is refused before anything is written
+    monkeypatch.delitem(channels.MESSAGES, "tracker.HexapodLegs")
+    from tracker.cli.main import main
+
+    with pytest.raises(ValueError, match=r"tracker\.HexapodLegs: not declared"):
+        main(["plan", *START, "--rate", "2", "--encoding", "protobuf", "--out", str(tmp_path / "never.mcap")])
+    assert list(tmp_path.iterdir()) == []

@@ -17,7 +17,7 @@ the metadata record ``track`` keeps the original times.
 
 Controller channels
 -------------------
-All JSON with a ``jsonschema`` schema, like the plan's. ``t_s`` is seconds on the run's timeline
+All JSON with a ``jsonschema`` schema, whatever the plan's encoding. ``t_s`` is seconds on the run's timeline
 since the first setpoint (negative before it).
 
 ==========================  ==========================  ===============================================

@@ -18,6 +18,14 @@ topic                   schema                      messages
 /station/location       foxglove.LocationFix        one, at rise
 /events                 foxglove.Log                one per event
 ======================  ==========================  ===================================================
+
+A new channel of tracker's own messages is one :class:`~tracker.record.protobuf.descriptors.Message` in
+:data:`MESSAGES` (fields, constants, docs) and one ``own(name, constants, times, columns, description)`` line in
+:func:`plan_channels`: its JSON Schema, protobuf descriptor, ``tracker.proto`` entry and both encoders follow.
+A name :data:`MESSAGES` does not declare is a ValueError that names it, in either encoding; so is a channel
+built by hand (a JSON :class:`Channel`) in a protobuf plan, and a Foxglove schema the protobuf package lacks.
+What ``tracker track`` adds (the ``/controller/...`` channels, :mod:`tracker.live.session`) is JSON in every
+recording: MCAP names each channel's encoding, and every reader here reads both.
 """
 
 from dataclasses import dataclass
@@ -204,6 +212,19 @@ MESSAGES = {m.name: m for m in (
 ENCODINGS = ("json", "protobuf")  # message encodings of a recording (MCAP: json, protobuf)
 
 
+def declared(name, constants=None):
+    """The :class:`~tracker.record.protobuf.descriptors.Message` declaration of tracker's message ``name``
+    (its fields, constants and docs: both encodings come from it). Raises ValueError, naming the message, when
+    :data:`MESSAGES` does not declare it or ``constants`` (``{name: value}``) are not the declared ones."""
+    message = MESSAGES.get(name)
+    if message is None:
+        raise ValueError(f"{name}: not declared in tracker.record.channels.MESSAGES (a channel of tracker's own "
+                         "messages is one Message there: its fields, constants and docs give both encodings)")
+    if constants is not None and set(constants) != set(message.constants):
+        raise ValueError(f"{name}: constants {sorted(constants)} are not the declared {sorted(message.constants)}")
+    return message
+
+
 def layout_schema(title, layout, docs):
     """Return a JSON Schema (draft 2020-12) for the objects a :class:`Layout` writes."""
     kinds = {"float": "number", "int": "integer", "bool": "boolean"}
@@ -344,14 +365,14 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
             "phase": t.phase[lo:hi],
         }
 
-    legs = Layout(LEGS.fields, {"pointing_budget_mrad": round(plan.orientation_budget_rad * 1e3, 10),
-                                "actuator_tolerance_mm": round(hexapod.actuator_tolerance_m * 1e3, 6)})
+    legs_constants = {"pointing_budget_mrad": round(plan.orientation_budget_rad * 1e3, 10),
+                      "actuator_tolerance_mm": round(hexapod.actuator_tolerance_m * 1e3, 6)}
 
     budget = plan.budget
-    budget_layout = Layout(BUDGET.fields, {
+    budget_constants = {
         "budget_urad": round(budget.budget_rad * 1e6, 6), "orbit_source": budget.orbit_source,
         "earth_orientation": budget.earth_orientation_status,
-        "statistics": "hexapod terms: worst case; orbit, earth_orientation, refraction: 1 sigma; totals: sum, RSS"})
+        "statistics": "hexapod terms: worst case; orbit, earth_orientation, refraction: 1 sigma; totals: sum, RSS"}
     budget_terms = budget.terms()
     total_worst, total_rss, inside = budget.total_worst_rad, budget.total_rss_rad, budget.within_budget
     budget_ns = t.time_ns[t.track]  # the budget is the tracked window's
@@ -380,7 +401,7 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
             "boresight_base": direction_from_angles(alpha, beta),
         }
 
-    angles = Layout(ANGLES.fields, {"convention": plan.convention.value})
+    angles_constants = {"convention": plan.convention.value}
 
     transmit_az, transmit_el = azimuth_elevation_deg(p.transmit_enu)
     receive_az, receive_el = azimuth_elevation_deg(p.receive_enu)
@@ -449,23 +470,23 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
     def schema_bytes(title, layout, docs):
         return json.dumps(layout_schema(title, layout, docs), indent=1).encode()
 
-    def own(name, layout, docs, times, columns, description):
-        message = MESSAGES[name]
-        return _encoded(encoding, name, schema_bytes(name, layout, docs), times,
+    def own(name, constants, times, columns, description):
+        message = declared(name, constants)
+        layout = Layout(message.fields, constants)
+        return _encoded(encoding, name, schema_bytes(name, layout, message.docs), times,
                         lambda lo, hi, plain: _rows(layout, columns, lo, hi, plain, encoding, message), description)
 
     def theirs(name, times, encode, description):
         return _encoded(encoding, name, foxglove.foxglove_schema(name), times, encode, description)
 
     rate = f"{plan.rate_hz:g} Hz"
-    return [
-        Channel("/pass/geometry", **own("tracker.PassGeometry", GEOMETRY, GEOMETRY_DOC, track.time_ns,
-                                        geometry_columns, f"{plan_settings.geometry_rate_hz:g} Hz")),
-        Channel("/platform/angles", **own("tracker.PlatformAngles", angles, ANGLES_DOC, t.time_ns, angles_columns,
+    return _all_in(encoding, [
+        Channel("/pass/geometry", **own("tracker.PassGeometry", {}, track.time_ns, geometry_columns,
+                                        f"{plan_settings.geometry_rate_hz:g} Hz")),
+        Channel("/platform/angles", **own("tracker.PlatformAngles", angles_constants, t.time_ns, angles_columns, rate)),
+        Channel("/hexapod/legs", **own("tracker.HexapodLegs", legs_constants, t.time_ns, legs_columns, rate)),
+        Channel("/pointing/budget", **own("tracker.PointingBudget", budget_constants, budget_ns, budget_columns,
                                           rate)),
-        Channel("/hexapod/legs", **own("tracker.HexapodLegs", legs, LEGS_DOC, t.time_ns, legs_columns, rate)),
-        Channel("/pointing/budget", **own("tracker.PointingBudget", budget_layout, BUDGET_DOC, budget_ns,
-                                          budget_columns, rate)),
         Channel("/tf", **theirs("foxglove.FrameTransforms", t.time_ns[scene_index], tf,
                                 f"{plan.rate_hz / step:g} Hz")),
         Channel("/hexapod/scene", **theirs("foxglove.SceneUpdate", t.time_ns[scene_index], scene,
@@ -474,7 +495,19 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
                                                 f"{plan_settings.geometry_rate_hz:g} Hz")),
         Channel("/station/location", **theirs("foxglove.LocationFix", station_times, station_location, "once")),
         Channel("/events", **theirs("foxglove.Log", event_times, events, "per event")),
-    ]
+    ])
+
+
+def _all_in(encoding, channels):
+    """``channels``, each of which must be in ``encoding``: a plan channel built by hand (a JSON
+    :class:`Channel`, not from :data:`MESSAGES` or a Foxglove schema) in a protobuf plan is a ValueError that
+    names it, not a JSON channel slipped into a protobuf recording."""
+    for channel in channels:
+        if channel.message_encoding != encoding:
+            raise ValueError(f"{channel.topic}: a {channel.message_encoding} channel ({channel.schema_name}) in a "
+                             f"{encoding} plan: declare its message in tracker.record.channels.MESSAGES (or give it "
+                             "an encoder of Foxglove's protobuf schema)")
+    return channels
 
 
 def _encoding(plan_settings):

@@ -138,8 +138,11 @@ def foxglove_class(name):
     """The message class of Foxglove's ``name`` (``foxglove.Log`` -> ``foxglove_schemas_protobuf.Log_pb2.Log``)."""
     from importlib import import_module
 
-    short = name.split(".", 1)[1]
-    return getattr(import_module(f"foxglove_schemas_protobuf.{short}_pb2"), short)
+    short = name.split(".", 1)[-1]
+    try:
+        return getattr(import_module(f"foxglove_schemas_protobuf.{short}_pb2"), short)
+    except (ImportError, AttributeError):
+        raise ValueError(f"{name}: not one of Foxglove's protobuf schemas (foxglove-schemas-protobuf)") from None
 
 
 def message_classes(schema_data):
