@@ -75,14 +75,10 @@ def test_a_named_station_is_printed_with_its_coordinates(capsys):
     assert out.startswith("Passes over San Pedro Martir OGS (31.0444 N, 115.4637 W, 2800 m) from ")
 
 
-# Split by other helpers of the same issue (14, item 11); remove each name once its split is merged.
-SPLIT_ELSEWHERE = {"sky/earth.py", "live/protocol.py", "live/view.py"}
-
-
 def test_modules_are_at_most_500_lines():
     over = {str(p.relative_to(PACKAGE)): n for p in PACKAGE.rglob("*.py")
             if (n := len(p.read_text(encoding="utf-8").splitlines())) > 500}
-    assert set(over) <= SPLIT_ELSEWHERE, over
+    assert not over, over
 
 
 def test_data_readme_names_every_shipped_data_file_and_only_those():

@@ -420,3 +420,39 @@ def test_an_undeclared_message_or_a_json_channel_in_a_protobuf_plan_is_an_error_
     with pytest.raises(ValueError, match=r"tracker\.HexapodLegs: not declared"):
         main(["plan", *START, "--rate", "2", "--encoding", "protobuf", "--out", str(tmp_path / "never.mcap")])
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------- a live run of a protobuf plan (the live recording)
+
+def test_a_rehearsal_of_a_protobuf_plan_records_protobuf_plan_channels_on_the_run_timeline(tmp_path, capsys):
+    """tracker track --encoding protobuf against the controller simulator: the live recording (written as it goes)
+    names its plan channels protobuf (they are: the library parses them), their Foxglove stamps are the run's log
+    times, the controller channels are JSON, and read_trajectory of it checks its own digest."""
+    from pathlib import Path
+
+    from tracker.live.sim import ControllerSim
+
+    short_pass = str(Path(__file__).parent / "data" / "track-short-pass.toml")
+    plan = ["--config", short_pass, "--start", "2026-12-14T00:00:00Z", "--rate", "5"]
+    out = tmp_path / "track.mcap"
+    planned = None
+    with ControllerSim("127.0.0.1", port=0, initial_length_mm=1000.0, speed_max_mm_s=1e4,
+                       acceleration_max_mm_s2=1e6) as sim:
+        host, port = sim.address
+        code, _, err = run(capsys, "track", *plan, "--encoding", "protobuf", "--controller", f"{host}:{port}",
+                           "--rehearse", "1", "--speed", "50", "--force", "--out", str(out))
+    assert code == 0, err
+    found = messages(out)
+    encodings = {topic: rows[0][2].message_encoding for topic, rows in found.items()}
+    assert {t: e for t, e in encodings.items() if t.startswith("/controller/")} == dict.fromkeys(
+        ("/controller/setpoints", "/controller/status", "/controller/tracking_error", "/controller/events"), "json")
+    assert {e for t, e in encodings.items() if not t.startswith("/controller/")} == {"protobuf"}
+    classes = message_classes(found["/tf"][0][1].data)
+    for log_time, schema, _, data in found["/tf"]:
+        transforms = classes[schema.name].FromString(data).transforms
+        assert {t.timestamp.seconds * 10**9 + t.timestamp.nanos for t in transforms} == {log_time}
+    legs = message_classes(found["/hexapod/legs"][0][1].data)["tracker.HexapodLegs"]
+    assert len(legs.FromString(found["/hexapod/legs"][0][3]).length_mm) == 6
+    planned = read_trajectory(out)
+    recorded, computed = planned.digests()
+    assert recorded == computed and len(planned.time_ns) == len(found["/hexapod/legs"])

@@ -2,8 +2,16 @@
 
 Every failure is a one-line :class:`~tracker.live.protocol.ControllerError` naming the controller:
 ``ConnectionLost`` (closed, reset), ``ReplyTimeout`` (no connection, line or reply in time),
-``ProtocolError`` (a reply that is not the protocol's), ``RejectedError`` (an ``ERR`` reply), and
-the plain ``ControllerError`` for a name that does not resolve or a refused connection.
+``ProtocolError`` (a reply that is not the protocol's), ``RejectedError`` (an ``ERR`` reply),
+``NotOwner`` (the HELLO reply says ``observer``: another connection owns the controller), and the
+plain ``ControllerError`` for a name that does not resolve or a refused connection.
+
+The token
+---------
+With a token (:func:`check_token`: 16 to 128 of ``A-Z a-z 0-9 . _ ~ + / = -``) the handshake is
+``HELLO tracker 1 6 token=<token>``; without one, the plain v1 ``HELLO tracker 1 6``. The token is
+never part of a message this module makes: a controller that echoes it back in an error text gets
+it replaced by ``<token>``.
 """
 
 import socket
@@ -11,6 +19,7 @@ import time
 
 from tracker.live.protocol import (
     MAX_LINE_BYTES,
+    OBSERVER,
     ConnectionLost,
     ControllerError,
     ProtocolError,
@@ -20,7 +29,7 @@ from tracker.live.protocol import (
     format_address,
     format_command,
     format_hello,
-    parse_hello_reply,
+    parse_hello_reply_role,
     parse_level_reply,
     parse_ok,
     parse_pong,
@@ -28,18 +37,27 @@ from tracker.live.protocol import (
 )
 
 
+class NotOwner(ControllerError):
+    """The controller answered HELLO as to an observer: another connection owns it (``name``: its name)."""
+
+    def __init__(self, message, name):
+        super().__init__(message, "STATE")
+        self.name = name
+
+
 class Link:
     """A connected controller; every method sends one command and returns its parsed reply."""
 
-    def __init__(self, sock, where, reply_timeout_s):
+    def __init__(self, sock, where, reply_timeout_s, token=None):
         self._sock = sock
         self.where = where
         self.reply_timeout_s = reply_timeout_s
+        self._token = token
         self._inbox = bytearray()
 
     @classmethod
-    def open(cls, host, port, reply_timeout_s):
-        """Return a Link to ``host:port``; ControllerError (one line) when there is none."""
+    def open(cls, host, port, reply_timeout_s, token=None):
+        """Return a Link to ``host:port`` (``token``: sent with HELLO); ControllerError (one line) if there is none."""
         where = format_address(host, port)
         try:
             sock = socket.create_connection((host, port), timeout=reply_timeout_s)
@@ -53,7 +71,7 @@ class Link:
         except OSError as exc:
             raise ControllerError(f"cannot connect to controller at {where}: {exc.strerror or exc}") from None
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # small lines, each awaited
-        return cls(sock, where, reply_timeout_s)
+        return cls(sock, where, reply_timeout_s, token)
 
     def close(self):
         """Close the socket (no BYE)."""
@@ -112,20 +130,36 @@ class Link:
         """Send ``line`` (and ``payload`` lines) and return ``parse(reply)``, errors naming the controller."""
         what = what or line.split(" ")[0]
         self.send(line + "\n" + payload, what)
-        reply = self.read_line(what)
+        reply = self._redact(self.read_line(what))
         try:
             return parse(reply)
         except RejectedError as exc:
-            raise RejectedError(exc.code, exc.text,
-                                f"controller at {self.where} refused {what}: {reply}") from None
+            raise RejectedError(exc.code, exc.text, f"controller at {self.where} refused {what}: {reply}") from None
         except ProtocolError as exc:
             raise ProtocolError(f"controller at {self.where} sent garbage in reply to {what}: {exc}") from None
+
+    def _redact(self, text):
+        """``text`` with the token (should the controller echo it) replaced by ``<token>``, before it is parsed
+        or shown (a shown reply is cut at 40 characters, which could leave part of the token)."""
+        return text.replace(self._token, "<token>") if self._token else text
 
     # -- commands --------------------------------------------------------------------------------
 
     def hello(self):
-        """Return ``(name, capacity, watchdog_ms)``."""
-        return self.request(format_hello(), parse_hello_reply, "HELLO")
+        """Return ``(name, capacity, watchdog_ms)``; NotOwner if the reply says another connection owns the controller.
+
+        The line is ``HELLO tracker 1 6``, with `` token=<token>`` when the link has one.
+        """
+        line = format_hello() + (f" token={self._token}" if self._token else "")
+
+        def parse(reply):
+            role = parse_hello_reply_role(reply)
+            if role.observer:
+                raise NotOwner(f"another connection owns controller {role.name} at {self.where} (its HELLO reply "
+                               f"says {OBSERVER}): a second client must not stream to it", role.name)
+            return role.name, role.capacity, role.watchdog_ms
+
+        return self.request(line, parse, "HELLO")
 
     def ping(self):
         """Return ``(sent_ns, controller_ns, received_ns)``: our clock around the controller's."""
