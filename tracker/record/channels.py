@@ -258,9 +258,11 @@ def _rows(layout, columns, lo, hi, plain, encoding="json", message=None):
     """Encode messages ``lo..hi``; ``columns(lo, hi)`` returns their column arrays (made per block: memory)."""
     part = columns(lo, hi)
     if encoding == "protobuf":
-        from tracker.record.protobuf.wire import encode_rows
+        from tracker.record.protobuf.wire import encode_rows, library_rows
 
-        return _library_rows(message, layout, part, hi - lo) if plain else encode_rows(message, part, layout.constants)
+        if plain:
+            return library_rows(message_classes(message.name), layout, part, hi - lo)
+        return encode_rows(message, part, layout.constants)
     if not plain:
         return layout.encode_matrix(part)
     out = []
@@ -277,26 +279,6 @@ def _rows(layout, columns, lo, hi, plain, encoding="json", message=None):
             else:
                 message[f.name] = np.round(np.asarray(v, dtype=float), f.decimals).tolist()
         out.append(json.dumps(message, allow_nan=False).encode())
-    return out
-
-
-def _library_rows(message, layout, part, n):
-    """The reference route of protobuf rows: one message a row through the protobuf library (the same values)."""
-    cls = message_classes(message.name)
-    out = []
-    for i in range(n):
-        values = dict(layout.constants)
-        for f in layout.fields:
-            v = np.asarray(part[f.name][i])
-            if f.kind == "bool":
-                values[f.name] = v.astype(bool).tolist()
-            elif f.kind == "enum":
-                values[f.name] = int(v) if v.dtype.kind in "iu" else f.choices.index(str(v))
-            elif f.kind == "int":
-                values[f.name] = v.astype(int).tolist()
-            else:
-                values[f.name] = (np.round(v.astype(float), f.decimals) + 0.0).tolist()
-        out.append(cls(**values).SerializeToString())
     return out
 
 
@@ -434,7 +416,9 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
     station_times = track.time_ns[:1]
     event_times = np.array([e.time_ns for e in plan.events], dtype=np.int64)
     if encoding == "protobuf":
-        tf, scene, satellite_location, station_location, events = _protobuf_foxglove(
+        from tracker.record.protobuf.foxglove import plan_encoders
+
+        tf, scene, satellite_location, station_location, events = plan_encoders(
             t, track, station, plan.events, scene_index, base_q, scene_q, scene_rotation, hexapod)
     else:
         def tf(lo, hi, plain):
@@ -514,41 +498,3 @@ def _encoding(plan_settings):
     """The message encoding a plan's settings ask for (``[plan] encoding``; JSON for settings without one)."""
     encoding = getattr(plan_settings, "encoding", "json")
     return getattr(encoding, "value", encoding)
-
-
-def _protobuf_foxglove(t, track, station, plan_events, scene_index, base_q, scene_q, scene_rotation, hexapod):
-    """The encoders of the Foxglove channels on Foxglove's protobuf schemas: (tf, scene, satellite, station, events)."""
-    from tracker.record.protobuf import foxglove as pb
-
-    transforms, scene_messages = pb.FrameTransforms(base_q, t.position_m), pb.HexapodScene(hexapod)
-    satellite, station_fix = pb.LocationFixes("satellite"), pb.LocationFixes("station")
-
-    def tf(lo, hi, plain):
-        times = t.time_ns[scene_index[lo:hi]]
-        if plain:
-            return [transforms.message(ns, q) for ns, q in zip(times.tolist(), scene_q[lo:hi])]
-        return transforms.messages(times, scene_q[lo:hi])
-
-    def scene(lo, hi, plain):
-        index = scene_index[lo:hi]
-        if plain:
-            return [scene_messages.message(int(t.time_ns[i]), t.position_m, scene_rotation[k], t.length_m[i])
-                    for k, i in zip(range(lo, hi), index)]
-        return scene_messages.messages(t.time_ns[index], t.position_m, scene_rotation[lo:hi], t.length_m[index])
-
-    def satellite_location(lo, hi, plain):
-        if plain:
-            return [satellite.message(int(track.time_ns[i]), track.satellite_latitude_deg[i],
-                                      track.satellite_longitude_deg[i], track.satellite_height_m[i])
-                    for i in range(lo, hi)]
-        return satellite.messages(track.time_ns[lo:hi], track.satellite_latitude_deg[lo:hi],
-                                  track.satellite_longitude_deg[lo:hi], track.satellite_height_m[lo:hi])
-
-    def station_location(lo, hi, plain):
-        return [station_fix.message(int(track.time_ns[0]), station.latitude_deg, station.longitude_deg,
-                                    station.height_m) for _ in range(lo, hi)]
-
-    def events(lo, hi, plain):
-        return [pb.log(e.time_ns, e.level, e.message) for e in plan_events[lo:hi]]
-
-    return tf, scene, satellite_location, station_location, events

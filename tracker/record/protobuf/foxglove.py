@@ -186,3 +186,40 @@ def _retime(message, map_ns):
 def _is_repeated(field):
     repeated = getattr(field, "is_repeated", None)
     return bool(repeated) if repeated is not None else field.label == field.LABEL_REPEATED
+
+
+def plan_encoders(t, track, station, plan_events, scene_index, base_q, scene_q, scene_rotation, hexapod):
+    """The encoders ``(lo, hi, plain) -> messages`` of a plan's Foxglove channels on Foxglove's protobuf schemas:
+    ``(tf, scene, satellite, station, events)`` (:func:`tracker.record.channels.plan_channels` gives the arguments)."""
+    transforms, scene_messages = FrameTransforms(base_q, t.position_m), HexapodScene(hexapod)
+    satellite, station_fix = LocationFixes("satellite"), LocationFixes("station")
+
+    def tf(lo, hi, plain):
+        times = t.time_ns[scene_index[lo:hi]]
+        if plain:
+            return [transforms.message(ns, q) for ns, q in zip(times.tolist(), scene_q[lo:hi])]
+        return transforms.messages(times, scene_q[lo:hi])
+
+    def scene(lo, hi, plain):
+        index = scene_index[lo:hi]
+        if plain:
+            return [scene_messages.message(int(t.time_ns[i]), t.position_m, scene_rotation[k], t.length_m[i])
+                    for k, i in zip(range(lo, hi), index)]
+        return scene_messages.messages(t.time_ns[index], t.position_m, scene_rotation[lo:hi], t.length_m[index])
+
+    def satellite_location(lo, hi, plain):
+        if plain:
+            return [satellite.message(int(track.time_ns[i]), track.satellite_latitude_deg[i],
+                                      track.satellite_longitude_deg[i], track.satellite_height_m[i])
+                    for i in range(lo, hi)]
+        return satellite.messages(track.time_ns[lo:hi], track.satellite_latitude_deg[lo:hi],
+                                  track.satellite_longitude_deg[lo:hi], track.satellite_height_m[lo:hi])
+
+    def station_location(lo, hi, plain):
+        return [station_fix.message(int(track.time_ns[0]), station.latitude_deg, station.longitude_deg,
+                                    station.height_m) for _ in range(lo, hi)]
+
+    def events(lo, hi, plain):
+        return [log(e.time_ns, e.level, e.message) for e in plan_events[lo:hi]]
+
+    return tf, scene, satellite_location, station_location, events

@@ -319,3 +319,24 @@ def _enum_word(enum, value):
     """The name of an enum's value (the number's text when the enum does not name it)."""
     known = enum.values_by_number.get(value)
     return known.name if known is not None else str(value)
+
+
+def library_rows(cls, layout, part, n):
+    """The reference route of protobuf rows: one message a row through the protobuf library (the same values as
+    :func:`encode_rows`); ``cls`` the message class, ``layout`` a :class:`~tracker.record.jsonlayout.Layout` with
+    its constants, ``part`` the columns of ``n`` rows. Returns a list of bytes."""
+    out = []
+    for i in range(n):
+        values = dict(layout.constants)
+        for f in layout.fields:
+            v = np.asarray(part[f.name][i])
+            if f.kind == "bool":
+                values[f.name] = v.astype(bool).tolist()
+            elif f.kind == "enum":
+                values[f.name] = int(v) if v.dtype.kind in "iu" else f.choices.index(str(v))
+            elif f.kind == "int":
+                values[f.name] = v.astype(int).tolist()
+            else:
+                values[f.name] = (np.round(v.astype(float), f.decimals) + 0.0).tolist()
+        out.append(cls(**values).SerializeToString())
+    return out
