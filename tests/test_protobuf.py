@@ -456,3 +456,19 @@ def test_a_rehearsal_of_a_protobuf_plan_records_protobuf_plan_channels_on_the_ru
     planned = read_trajectory(out)
     recorded, computed = planned.digests()
     assert recorded == computed and len(planned.time_ns) == len(found["/hexapod/legs"])
+    # and that recording replayed (its protobuf messages copied a block at a time onto a new timeline)
+    again = tmp_path / "again.mcap"
+    with ControllerSim("127.0.0.1", port=0, initial_length_mm=1000.0, speed_max_mm_s=1e4,
+                       acceleration_max_mm_s2=1e6) as sim:
+        host, port = sim.address
+        code, _, err = run(capsys, "track", "--replay", str(out), "--config", short_pass, "--controller",
+                           f"{host}:{port}", "--rehearse", "1", "--speed", "50", "--force", "--out", str(again))
+    assert code == 0, err
+    replayed = messages(again)
+    assert [r[0] for r in replayed["/tf"]] != [r[0] for r in found["/tf"]]  # another timeline
+    for log_time, schema, channel, data in replayed["/tf"] + replayed["/hexapod/scene"]:
+        message = message_classes(schema.data)[schema.name].FromString(data)
+        stamps = [t.timestamp for t in message.transforms] if channel.topic == "/tf" else \
+            [e.timestamp for e in message.entities]
+        assert {t.seconds * 10**9 + t.nanos for t in stamps} == {log_time}
+    assert [r[3] for r in replayed["/hexapod/legs"]] == [r[3] for r in found["/hexapod/legs"]]
