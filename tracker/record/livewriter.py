@@ -410,8 +410,9 @@ def plan_recording(path, plan, inputs, summary, map_ns, live_channels, metadata,
     recording = LiveRecording(path, input_paths, block_ns=block_ns, flush_s=flush_s)
     try:
         for channel in channels:
-            schema_id = recording.register_schema(channel.schema_name, "jsonschema", channel.schema)
-            channel_id = recording.register_channel(channel.topic, "json", schema_id, {"rate": channel.description})
+            schema_id = recording.register_schema(channel.schema_name, channel.schema_encoding, channel.schema)
+            channel_id = recording.register_channel(channel.topic, channel.message_encoding, schema_id,
+                                                    {"rate": channel.description})
             recording.add_cursor(ChannelCursor(channel, channel_id, block_ns))
         _register_live(recording, live_channels)
         for name, record in plan_records(plan, inputs, summary, channels, metadata):

@@ -6,12 +6,13 @@ function ``map_ns`` of integer nanoseconds (scalars and int64 arrays) given by t
 is applied to
 
 - every message's log time (and publish time);
-- inside JSON messages on Foxglove's schemas (``foxglove.*``), every ``{"sec", "nsec"}`` stamp
-  under a ``"timestamp"`` key (transforms, scene entities, location fixes, log lines), so that the
-  3D panel finds its transforms at the log times. Durations (``lifetime``) are left alone;
+- inside messages on Foxglove's schemas (``foxglove.*``), every ``{"sec", "nsec"}`` stamp under a
+  ``"timestamp"`` key of JSON, every ``timestamp`` (``google.protobuf.Timestamp``) of protobuf
+  (transforms, scene entities, location fixes, log lines), so that the 3D panel finds its transforms
+  at the log times. Durations (``lifetime``) are left alone;
 - attachment log times.
 
-tracker's own JSON messages are copied byte for byte: their ``t_s``, velocities and accelerations
+tracker's own messages (JSON or protobuf) are copied byte for byte: their ``t_s``, velocities and accelerations
 stay the plan's (the run's metadata says how the timelines relate).
 
 :func:`retimed_channel` maps one :class:`~tracker.record.channels.Channel` of a plan (for
@@ -35,7 +36,16 @@ from tracker.record.writer import safe_metadata
 
 
 def _retimes_payload(schema_name, message_encoding="json"):
-    return message_encoding == "json" and str(schema_name).startswith("foxglove.")
+    return message_encoding in ("json", "protobuf") and str(schema_name).startswith("foxglove.")
+
+
+def _protobuf_retimer(schema_name, schema_data, map_ns):
+    """``payload -> payload`` with the Foxglove stamps of a protobuf message mapped (its class from the schema)."""
+    from tracker.record.protobuf.descriptors import message_classes
+    from tracker.record.protobuf.foxglove import retime_stamps as retime
+
+    cls = message_classes(schema_data)[schema_name]
+    return lambda payload: retime(payload, cls, map_ns)
 
 
 def _walk(node, map_ns):
@@ -120,8 +130,15 @@ def retimed_channel(channel, map_ns):
     if not _retimes_payload(channel.schema_name):
         return replace(channel, times=np.asarray(map_ns(channel.times), dtype=np.int64))
     encode = channel.encode
+    if channel.message_encoding == "protobuf":
+        one = _protobuf_retimer(channel.schema_name, channel.schema, map_ns)
+    else:
+        def one(payload):
+            return retime_stamps(payload, map_ns)
 
     def retimed(lo, hi, plain):
+        if channel.message_encoding == "protobuf":
+            return [one(p) for p in _rows(encode(lo, hi, plain))]
         return retime_stamps_many(_rows(encode(lo, hi, plain)), map_ns)
 
     return replace(channel, times=np.asarray(map_ns(channel.times), dtype=np.int64), encode=retimed)
@@ -216,17 +233,42 @@ class RecordedSource:
         times = np.asarray(map_ns(np.array([m.log_time for m in messages], dtype=np.int64)), dtype=np.int64)
         payloads = [m.data for m in messages]
         stamped = [k for k, m in enumerate(messages) if self._retimes(channels[m.channel_id])]
+        protobuf = [k for k in stamped if channels[messages[k].channel_id].message_encoding == "protobuf"]
+        stamped = [k for k in stamped if channels[messages[k].channel_id].message_encoding != "protobuf"]
         try:
             retimed = retime_stamps_many([payloads[k] for k in stamped], map_ns)
         except (ValueError, RecursionError) as exc:
             raise RecordingError(f"{self.path}: a message with stamps is not JSON ({type(exc).__name__})") from None
         for k, payload in zip(stamped, retimed):
             payloads[k] = payload
+        for k in protobuf:
+            channel = channels[messages[k].channel_id]
+            payloads[k] = self._protobuf_payload(channel, self.summary.schemas[channel.schema_id], payloads[k], map_ns)
         return [(channels[m.channel_id], t, p) for m, t, p in zip(messages, times.tolist(), payloads)]
 
     def _retimes(self, channel):
         schema = self.summary.schemas.get(channel.schema_id)
         return schema is not None and _retimes_payload(schema.name, channel.message_encoding)
+
+    def _protobuf_payload(self, channel, schema, data, map_ns):
+        """A protobuf Foxglove message with its stamps mapped; one-line errors for a bad schema or message."""
+        from google.protobuf.message import DecodeError
+
+        from tracker.record.protobuf.descriptors import message_classes
+        from tracker.record.protobuf.foxglove import retime_stamps as retime
+
+        classes = self.__dict__.setdefault("_classes", {})
+        if schema.id not in classes:
+            try:
+                classes[schema.id] = message_classes(schema.data)[schema.name]
+            except (ValueError, KeyError) as exc:
+                raise RecordingError(f"{self.path}: {channel.topic}: its protobuf schema {schema.name[:60]!r} does not "
+                                     f"build ({exc})") from None
+        try:
+            return retime(data, classes[schema.id], map_ns)
+        except (DecodeError, RecursionError) as exc:
+            raise RecordingError(f"{self.path}: a {channel.topic} message is not a {schema.name[:60]} protobuf "
+                                 f"({type(exc).__name__})") from None
 
     # -- copying into another recording (a BulkWriter, or anything with its register/add calls) ------
 
@@ -352,8 +394,8 @@ def write_replay(source_path, path, map_ns, extra_channels=(), extra_metadata=No
             counts = {source.summary.channels[k].topic: 0 for k in channel_ids}
             extra_ids = []
             for channel in extra_channels:
-                schema_id = writer.register_schema(channel.schema_name, "jsonschema", channel.schema)
-                extra_ids.append(writer.register_channel(channel.topic, "json", schema_id,
+                schema_id = writer.register_schema(channel.schema_name, channel.schema_encoding, channel.schema)
+                extra_ids.append(writer.register_channel(channel.topic, channel.message_encoding, schema_id,
                                                          {"rate": channel.description}))
                 counts[channel.topic] = int(len(channel.times))
             source.copy_metadata(writer, extra_metadata)
