@@ -181,6 +181,8 @@ def test_the_calendars_hold_one_event_per_scheduled_pass(campaign):
      "stations.toml:8: station[2].name: 'a': a duplicate name (station 1 is called so, stations.toml:1)"),
     ('[[station]]\nname = "A"\nlatitude_deg = 91\nlongitude_deg = 2\nheight_m = 3\n',
      "stations.toml:3: station[1].latitude_deg: must be within [-90, 90], got 91"),
+    ('[[station]]\nname = "x"\nlatitude_deg = ' + "[" * 50_000 + "]" * 50_000 + "\n",  # was a RecursionError
+     "stations.toml:3: arrays or inline tables nested more than 64 levels deep"),
 ])
 def test_a_bad_stations_file_is_one_line_naming_the_line(tmp_path, monkeypatch, capsys, stations, message):
     write_inputs(tmp_path)

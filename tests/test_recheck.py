@@ -499,3 +499,33 @@ def test_a_recording_with_one_leg_raised_300_mm_and_its_flags_left_true_is_refus
     clean = json.loads(stdout)
     assert code == 0 and clean["recheck"]["refused"] == 0 and clean["recheck"]["disagree"] == 0
     assert clean["digest"]["matches"] is True and "warning" not in err
+
+
+@pytest.mark.parametrize("platform", ["[" * 100_000 + "]" * 100_000,
+                                      '{"base_radius_m": 1e308, "platform_radius_m": -1}'])
+def test_export_of_a_forged_platform_record_rechecks_against_the_shipped_one(plan_file, tmp_path, capsys, platform):
+    """A forged ``inputs.platform`` made ``export --csv`` end in an AttributeError traceback after the CSV was
+    written (recorded_hexapod built a Hexapod without geometry): now it is re-checked against the shipped
+    configuration's platform, with a note, and the CSV is whole."""
+    forged = rewrite(plan_file, tmp_path / "forged.mcap",
+                     metadata=lambda name, record: dict(record, platform=platform) if name == "inputs" else record)
+    out = tmp_path / "x.csv"
+    status = quiet_main("export", str(forged), "--csv", str(out), "--json")
+    assert status == 0 and out.exists() and len(out.read_text().splitlines()) > 100
+
+
+def test_export_never_writes_over_a_file_its_config_names(plan_file, tmp_path, capsys):
+    """``export --config C`` wrote its CSV/PVT/poses over C's finals_file or tle_file (exit 0): they are inputs."""
+    tle = tmp_path / "s.tle"
+    tle.write_text((ROOT / "data" / "cubesat-350km.tle").read_text())
+    config = tmp_path / "c.toml"
+    config.write_text(f'[orbit]\ntle_file = "{tle}"\n')
+    before = tle.read_bytes()
+    from tracker.cli.main import main
+
+    for option in ("--csv", "--pvt", "--poses"):
+        with pytest.raises(SystemExit) as info:
+            main(["export", str(plan_file), "--config", str(config), option, str(tle)])
+        err = capsys.readouterr().err
+        assert info.value.code == 2 and len(error_lines(err)) == 1 and "orbit.tle_file" in err, err
+        assert tle.read_bytes() == before

@@ -181,4 +181,12 @@ def test_a_terminal_stream_writes_no_control_character(text, values):
     stream = TerminalStream(target, values, line_limit=100)
     stream.write(text)
     assert not CONTROL.search(target.getvalue())
-    assert all(len(line) <= 100 + 40 for line in target.getvalue().split("\n"))
+    assert all(len(line) <= 100 for line in target.getvalue().split("\n"))  # the cut's marker included
+
+
+def test_a_cut_line_stays_within_the_line_limit_with_its_marker():
+    """A 10^6-element config array's error line was 2,032-2,087 characters against the promised 2,000."""
+    target = io.StringIO()
+    TerminalStream(target, set(), line_limit=2000).write("tracker: error: " + "1, " * 1_000_000 + "\n")
+    line = target.getvalue().split("\n")[0]
+    assert len(line) <= 2000 and "(3,000,016 characters)" in line

@@ -131,7 +131,9 @@ class TerminalStream(io.TextIOBase):
             text = text.replace(value, escape(value))
         text = escape(text, keep_layout=True)
         if self._line_limit is not None and len(text) > self._line_limit:
-            text = "\n".join(cut(line, self._line_limit) for line in text.split("\n"))
+            # the cut's own " ... (N characters) ... " (at most 40 characters) counts towards the limit
+            text = "\n".join(line if len(line) <= self._line_limit else cut(line, self._line_limit - 40)
+                             for line in text.split("\n"))
         return text
 
     def write_control(self, text):

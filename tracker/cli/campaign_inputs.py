@@ -12,6 +12,7 @@ plan of the campaign is byte for byte the plan ``tracker plan --config FILE`` wr
 from pathlib import Path
 
 from tracker.cli.config import _Errors, _read_class, _unknown, load_config  # the config's own reader, reused
+from tracker.cli.tomldepth import check_nesting
 from tracker.exceptions import ConfigError
 from tracker.files import read_text
 from tracker.settings import specs
@@ -68,6 +69,7 @@ def read_stations(path, default_config, load=load_config):
 
     source = str(path)
     text = read_text(path, ConfigError, "stations")
+    check_nesting(text, source)  # tomllib recurses: a 50,000-deep array would be a RecursionError
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

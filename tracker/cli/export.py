@@ -23,6 +23,7 @@ def add_parser(verbs):
 
 
 def run(args, out):
+    from tracker.cli.config import load_config
     from tracker.cli.render import dumps
     from tracker.record.audit import audit
     from tracker.record.export import write_poses, write_pvt, write_setpoints
@@ -36,9 +37,11 @@ def run(args, out):
     paths = [path for _, path in targets]
     if len(set(paths)) != len(paths):
         raise ConfigError("export: --csv, --pvt and --poses must name different files")
-    check_outputs(args, None, [(f"--{name}", path) for name, path in targets])
+    config = load_config(args.config) if args.config else None
+    check_outputs(args, config, [(f"--{name}", path) for name, path in targets])  # the config's files are inputs too
     trajectory = read_trajectory(args.recording)
     warn(trajectory.notes)  # a recording recovered without its summary says so
+    audited, found = audit(trajectory, *_platform(args, config, trajectory))  # before any file is written
     report = {"recording": str(args.recording), "rate_hz": args.rate, "samples": len(trajectory.time_ns)}
     lines = []
     for name, path in targets:
@@ -60,21 +63,19 @@ def run(args, out):
     if unusable:
         warn([f"{unusable} of {len(trajectory.time_ns)} recorded setpoints violate a limit (within_limits false; "
               "see the flags columns)"])
-    audited, found = audit(trajectory, *_platform(args, trajectory))
     report.update(audited)
     warn(found)
     print(dumps(report) if args.json else "\n".join(lines), file=out)
     return 0
 
 
-def _platform(args, trajectory):
+def _platform(args, config, trajectory):
     """``(hexapod, name)`` the setpoints are re-checked against: ``--config``'s, or the one the recording was
     planned for, or (a recording that does not say it) the shipped configuration's."""
     from tracker.cli.config import load_config
     from tracker.record.audit import recorded_hexapod, same_platform
 
-    if args.config:
-        config = load_config(args.config)
+    if config is not None:
         warn(config.warnings)
         known, differ = same_platform(trajectory, config.hexapod)
         if differ:

@@ -29,6 +29,8 @@ def recorded_hexapod(trajectory):
     from tracker.record.export import recorded_geometry
 
     geometry = recorded_geometry(trajectory)
+    if geometry is None:  # no platform, or a forged one: not a platform to re-check against
+        return None
     inputs = (trajectory.metadata or {}).get("inputs", {})
     try:
         limits = json.loads(inputs["limits"])
