@@ -39,7 +39,7 @@ def _partial(folder, name):
         return None, None
 
 
-def _terminate_during_write(command, folder, name, moment_bytes):
+def _terminate_during_write(command, folder, name, moment_bytes, signum=signal.SIGTERM):
     """Run ``tracker COMMAND`` in ``folder``; freeze it once its temporary output holds ``moment_bytes``, send
     SIGTERM, let it go. Return ``(size when frozen, exit status, stderr)``; size None: the write ended
     before the moment came (the caller runs it again)."""
@@ -58,7 +58,7 @@ def _terminate_during_write(command, folder, name, moment_bytes):
                 child.send_signal(signal.SIGCONT)
             time.sleep(0.0005)
         if child.poll() is None:
-            child.send_signal(signal.SIGTERM)
+            child.send_signal(signum)
             child.send_signal(signal.SIGCONT)
         _, err = child.communicate(timeout=120)
     finally:
@@ -68,10 +68,10 @@ def _terminate_during_write(command, folder, name, moment_bytes):
     return frozen, child.returncode, err.decode()
 
 
-def _until_caught(command, folder, name, moment_bytes, before):
+def _until_caught(command, folder, name, moment_bytes, before, signum=signal.SIGTERM):
     for _ in range(3):
         (folder / name).write_bytes(before)
-        frozen, status, err = _terminate_during_write(command, folder, name, moment_bytes)
+        frozen, status, err = _terminate_during_write(command, folder, name, moment_bytes, signum)
         if frozen is not None:
             return frozen, status, err
         assert status == 0, err  # it finished first: a whole new output; try the moment again
@@ -88,6 +88,17 @@ def test_sigterm_during_the_plans_write_phase(tmp_path, written, moment):
     assert status == 128 + signal.SIGTERM, err
     assert err.endswith("tracker: terminated\n") and "Traceback" not in err, err
     assert sorted(os.listdir(tmp_path)) == ["pass.mcap"]  # no .pass.mcap.*.partial
+    assert (tmp_path / "pass.mcap").read_bytes() == before
+
+
+def test_sighup_during_the_plans_write_phase(tmp_path, written):
+    """A terminal that goes away (an ssh session dropped): SIGHUP left .pass.mcap.*.partial and exit 129 by the
+    default action; now it ends as SIGTERM does."""
+    before = written.read_bytes()
+    frozen, status, err = _until_caught(PLAN + ["--out", "pass.mcap"], tmp_path, "pass.mcap", 1, before,
+                                        signal.SIGHUP)
+    assert status == 128 + signal.SIGHUP and err.endswith("tracker: terminated\n"), err
+    assert sorted(os.listdir(tmp_path)) == ["pass.mcap"]
     assert (tmp_path / "pass.mcap").read_bytes() == before
 
 

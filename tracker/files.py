@@ -303,9 +303,16 @@ def write_output(target, data, inputs=()):
 # --- signals ---------------------------------------------------------------------------------------
 
 class Terminated(BaseException):
-    """SIGTERM arrived (under :func:`ending_on_signals`): unwinds like Ctrl-C; the command exits with 143."""
+    """SIGTERM or SIGHUP arrived (under :func:`ending_on_signals`): unwinds like Ctrl-C; the command exits with
+    128 + the signal (143, 129)."""
 
-    exit_status = 128 + signal.SIGTERM
+    def __init__(self, signum=signal.SIGTERM):
+        super().__init__(signum)
+        self.exit_status = 128 + int(signum)
+
+
+#: what ends a command cleanly: Ctrl-C, a kill, and the terminal going away (an ssh session dropped)
+ENDING_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 
 
 _DEFERRING = [0]  # depth of the sections (of the main thread) that take a signal only when they end
@@ -345,14 +352,14 @@ def _signals_deferred():
 
 @contextlib.contextmanager
 def ending_on_signals():
-    """For the duration, SIGINT raises :class:`KeyboardInterrupt` and SIGTERM raises :class:`Terminated`, so
+    """For the duration, SIGINT raises :class:`KeyboardInterrupt` and SIGTERM or SIGHUP :class:`Terminated`, so
     that every ``finally`` runs (temporary outputs are removed) — except inside the few steps of
     :func:`output_file` that create, rename or remove a temporary file, after which they take effect.
     Handlers are restored after; from a thread other than the main one, nothing is changed."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {signum: signal.signal(signum, _on_signal) for signum in (signal.SIGINT, signal.SIGTERM)}
+    previous = {signum: signal.signal(signum, _on_signal) for signum in ENDING_SIGNALS}
     try:
         yield
     finally:

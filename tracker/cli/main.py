@@ -98,9 +98,9 @@ def main(argv=None):
         except KeyboardInterrupt:
             print("tracker: interrupted", file=sys.stderr)
             status = 130
-        except Terminated:
+        except Terminated as ended:
             print("tracker: terminated", file=sys.stderr)
-            status = Terminated.exit_status
+            status = ended.exit_status
     sys.exit(status)
 
 

@@ -2,12 +2,14 @@
 
 The handler only sets the interrupt's event: :func:`tracker.live.stream.stream` then sends STOP and
 BYE itself, and the caller finalises its recording before exiting with
-``interrupt.exit_status(result)`` (130 for SIGINT, 143 for SIGTERM).
+``interrupt.exit_status(result)`` (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP).
 """
 
 from contextlib import contextmanager
 import signal
 import threading
+
+from tracker.files import ENDING_SIGNALS
 
 
 class Interrupt:
@@ -25,8 +27,9 @@ class Interrupt:
 
 
 @contextmanager
-def stop_on_signals(signals=(signal.SIGINT, signal.SIGTERM)):
-    """Yield an :class:`Interrupt` whose event SIGINT or SIGTERM sets (from the main thread; handlers restored after).
+def stop_on_signals(signals=ENDING_SIGNALS):
+    """Yield an :class:`Interrupt` whose event SIGINT, SIGTERM or SIGHUP sets (from the main thread; handlers
+    restored after): a terminal that goes away (an ssh session dropped) stops the run as Ctrl-C does.
 
     The handler only sets the event: the stream then sends STOP and BYE itself, and the caller
     finalises its recording before exiting with ``interrupt.exit_status(result)``.
