@@ -28,6 +28,7 @@ from tracker.hexapod.design import (
     zonotope_max_norm,
 )
 from tracker.hexapod.geometry import PlatformGeometry
+from tracker.hexapod.joints import JointAxis
 from tracker.hexapod.platform import Hexapod
 from tracker.hexapod.validate import validate_poses
 
@@ -67,8 +68,12 @@ def test_the_two_exact_zonotope_routes_agree_with_every_vertex(rng, k):
     assert np.hypot(vertex[:, 0], vertex[:, 1]) == pytest.approx(fast, rel=1e-13)
 
 
-def test_the_search_route_equals_the_library_route():
-    problem = cone_problem()
+@pytest.mark.parametrize("axis", ["normal", "home"])
+def test_the_search_route_equals_the_library_route(axis):
+    hexapod = Hexapod()
+    hexapod = replace(hexapod, limits=replace(hexapod.limits, base_joint_axis=JointAxis(axis),
+                                              platform_joint_axis=JointAxis(axis)))
+    problem = cone_problem(hexapod=hexapod)
     alpha, beta = cone_grid(problem.workspace.beta_max_rad, 24, 7)
     candidate = Candidate(PROBE)
     metrics = evaluate(problem, candidate.vector()[None], (alpha, beta))
@@ -81,6 +86,7 @@ def test_the_search_route_equals_the_library_route():
     assert metrics["platform_angle"][0] == pytest.approx(v.joints.platform_angle_rad.max(), rel=1e-12)
     assert metrics["base_angle"][0] == pytest.approx(v.joints.base_angle_rad.max(), rel=1e-12)
     assert metrics["nearest"][0] == pytest.approx(v.joints.nearest_leg_m.min(), rel=1e-12)
+    assert metrics["height"][0] == pytest.approx(v.joints.platform_joint_height_m.min(), rel=1e-13)
     assert metrics["fraction_with_geometry"][0] == np.mean(v.pointing_error_with_geometry_rad <= 3.5449124284e-3)
     # a batch of designs is each design alone
     batch = np.stack([candidate.vector(), Candidate(PlatformGeometry()).vector(), candidate.vector()])

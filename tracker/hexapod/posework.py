@@ -177,7 +177,7 @@ def envelopes(legs, base_joints_m, platform_joints_m, dq_alpha, dq_beta, toleran
     return worst, np.sqrt(square)
 
 
-def _cone(leg, axis):
+def cone_angle(leg, axis):
     """The angle ``(6, n)`` between each leg and its axis (components broadcasting against the leg's)."""
     cross = _cross3(leg, axis)
     return np.arctan2(np.sqrt(_dot3(cross, cross)), _dot3(leg, axis))
@@ -200,14 +200,14 @@ def joints(legs, position_m, base_joints_m, platform_joints_m, home_position_m, 
         h = np.asarray(home_position_m, dtype=float) + p_local - b
         home = h / np.sqrt((h * h).sum(axis=1))[:, None]
     if JointAxis(base_axis) is JointAxis.HOME:
-        base_angle = _cone(leg, tuple(home[:, k, None] for k in range(3)))
+        base_angle = cone_angle(leg, tuple(home[:, k, None] for k in range(3)))
     else:  # the base normal: |l x z| = |(l_x, l_y)|
         base_angle = np.arctan2(np.sqrt(leg[0] * leg[0] + leg[1] * leg[1]), leg[2])
     if JointAxis(platform_axis) is JointAxis.HOME:
-        platform_angle = _cone(leg, _turned(q, home))
+        platform_angle = cone_angle(leg, _turned(q, home))
     else:  # Q z
-        platform_angle = _cone(leg, (q[:, 0, 2], q[:, 1, 2], q[:, 2, 2]))
-    pairs = _pair_distances(leg, b)
+        platform_angle = cone_angle(leg, (q[:, 0, 2], q[:, 1, 2], q[:, 2, 2]))
+    pairs = pair_distances(leg, b[:, :, None])
     nearest = np.stack([np.min(pairs[list(ks)], axis=0) for ks in _LEG_PAIRS])
     height = np.asarray(position_m, dtype=float)[:, 2] + legs.qp[2]
     return JointState(base_angle_rad=base_angle.T, platform_angle_rad=platform_angle.T,
@@ -215,12 +215,13 @@ def joints(legs, position_m, base_joints_m, platform_joints_m, home_position_m, 
                       platform_joint_height_m=height.T)
 
 
-def _pair_distances(leg, base):
+def pair_distances(leg, base):
     """Squared distances ``(15, n)`` between the legs' segments ``[b_i, b_i + l_i]``, pairs in :data:`PAIRS`
-    order: :func:`~tracker.hexapod.joints._closest_parameters` as array selections."""
+    order: :func:`~tracker.hexapod.joints._closest_parameters` as array selections. ``base`` ``(6, 3, 1)``
+    (one platform) or ``(6, 3, n)`` (a design a pose)."""
     d1 = tuple(c[_FIRST] for c in leg)
     d2 = tuple(c[_SECOND] for c in leg)
-    r = tuple((base[_FIRST, k] - base[_SECOND, k])[:, None] for k in range(3))
+    r = tuple(base[_FIRST, k] - base[_SECOND, k] for k in range(3))
     length2 = _dot3(leg, leg)
     a, e = length2[_FIRST], length2[_SECOND]
     b_, c, f = _dot3(d1, d2), _dot3(d1, r), _dot3(d2, r)

@@ -7,13 +7,12 @@ import math
 
 import numpy as np
 
+from tracker.hexapod import posework
 from tracker.hexapod.attitude import rotation_matrix
-from tracker.hexapod.boresight import boresight_rows
 from tracker.hexapod.design.problem import Mount
 from tracker.hexapod.design.settings import CHUNK_POSES, GOAL, HARD, MOUNT_VARIABLES
 from tracker.hexapod.design.workspace import pass_stretches
-from tracker.hexapod.joints import joint_spacing_m, joint_state
-from tracker.hexapod.kinematics import condition_number, jacobian_from_legs
+from tracker.hexapod.joints import JointAxis, joint_spacing_m
 
 
 def _layout_angles(offset):
@@ -48,45 +47,75 @@ def zonotope_max_norm(generators):
 
 
 def _pose_chunk(alpha, beta, params, hexapod, with_geometry):
-    """The per-pose quantities of poses ``(n,)`` of the designs ``params`` ``(n, 8)`` (one design a pose)."""
+    """The per-pose quantities of poses ``(n,)`` of the designs ``params`` ``(n, 8)`` (one design a pose).
+
+    The legs as :func:`tracker.hexapod.envelopes.sensitivities` makes them, then every quantity from their
+    components over the poses by the kernels of :mod:`tracker.hexapod.posework` (the plan's: the Jacobi
+    condition number, the boresight rows by orthogonal projections, the zonotopes by a sorting network with
+    each leg's parallel generators merged, Ericson's segment distances), each joint an array over the poses
+    since every pose has its own design. The proof (:func:`tracker.hexapod.design.assess`) takes the
+    library's other route (LAPACK, :func:`~tracker.hexapod.boresight.max_norm_over_box`, ``joint_state``).
+    """
     limits = hexapod.limits
+    n = len(alpha)
     theta, eta = _layout_angles(params[:, 2]), _layout_angles(params[:, 3])
     base = _circle(params[:, 0], theta)
     local = _circle(params[:, 1], eta)
-    position = np.stack([np.zeros(len(alpha)), np.zeros(len(alpha)), params[:, 4]], -1)
+    position = np.stack([np.zeros(n), np.zeros(n), params[:, 4]], -1)
     q = rotation_matrix(alpha, beta, hexapod.convention)
     qt = np.swapaxes(q, 1, 2)
     qp = local @ qt  # Q p'_i; matmul beats einsum here
-    legs = position[:, None, :] + qp - base
-    c = np.sqrt((legs * legs).sum(-1))
-    u = legs / c[..., None]
-    jac = jacobian_from_legs(u, qp)
-    condition = condition_number(jac)
-    across = boresight_rows(jac, q[:, :, 2])
-    generators = across * hexapod.actuator_tolerance_m
-    error = zonotope_max_norm(generators)
-    total = np.full(len(alpha), np.nan)
+    legs_ = position[:, None, :] + qp - base
+    c = np.sqrt((legs_ * legs_).sum(-1))
+    legs = posework.Legs.of(q, qp, legs_, c)
+    rows, gram = legs.rows()
+    condition = posework.condition_of(gram)
+    across = posework.across_boresight(rows, q[:, :, 2])
+    error = posework.actuator_error_rad(across, hexapod.actuator_tolerance_m)
+    total = np.full(n, np.nan)
     if with_geometry:
-        tol = hexapod.budget.parameter_tolerances()
-        radial_b = np.stack([np.cos(theta), np.sin(theta), np.zeros_like(theta)], -1)
-        tangent_b = np.stack([-np.sin(theta), np.cos(theta), np.zeros_like(theta)], -1)
-        radial_p = np.stack([np.cos(eta), np.sin(eta), np.zeros_like(eta)], -1) @ qt
-        tangent_p = np.stack([-np.sin(eta), np.cos(eta), np.zeros_like(eta)], -1) @ qt
-        g = np.zeros((len(alpha), 6, 14))
-        legs_index = np.arange(6)
-        g[:, :, 0] = -(u * radial_b).sum(-1) * tol[:, 3]
-        g[:, :, 1] = (u * radial_p).sum(-1) * tol[:, 4]
-        g[:, legs_index, 2 + legs_index] = -params[:, 0, None] * (u * tangent_b).sum(-1) * tol[:, 5]
-        g[:, legs_index, 8 + legs_index] = params[:, 1, None] * (u * tangent_p).sum(-1) * tol[:, 6]
-        total = zonotope_max_norm(np.concatenate([generators, -(across @ g)], axis=2))
-    joints = joint_state(position, q, base, local, position, limits.base_joint_axis, limits.platform_joint_axis)
-    error = np.where(np.isfinite(error), error, np.inf)
-    total = np.where(np.isnan(total) | np.isfinite(total), total, np.inf)
+        t = hexapod.budget.parameter_tolerances()[:, :, None]
+        th, et = theta.T, eta.T  # (6, n)
+        cos_t, sin_t, cos_e, sin_e = np.cos(th), np.sin(th), np.cos(et), np.sin(et)
+        u = legs.unit
+        qs = [[q[:, i, k] for k in range(2)] for i in range(3)]  # Q's first two columns: the joints lie in z = 0
+        radial_p = [qs[i][0] * cos_e + qs[i][1] * sin_e for i in range(3)]
+        tangent_p = [-qs[i][0] * sin_e + qs[i][1] * cos_e for i in range(3)]
+        s3 = -(u[0] * cos_t + u[1] * sin_t)
+        s4 = u[0] * radial_p[0] + u[1] * radial_p[1] + u[2] * radial_p[2]
+        s5 = -params[:, 0] * (-u[0] * sin_t + u[1] * cos_t)
+        s6 = params[:, 1] * (u[0] * tangent_p[0] + u[1] * tangent_p[1] + u[2] * tangent_p[2])
+        radius = np.stack([s3 * t[:, 3], s4 * t[:, 4]])
+        joint = np.abs(s5) * t[:, 5] + np.abs(s6) * t[:, 6]
+        total = posework.geometry_error_rad(across, radius, joint, hexapod.actuator_tolerance_m)
+    base_angle, platform_angle = _cone_angles(legs, q, position, base, local, limits)
+    pairs = posework.pair_distances(legs.leg, np.transpose(base, (1, 2, 0)))
+    nearest = np.min(pairs, axis=0)  # the nearest pair of the pose: the smallest of every leg's nearest
     return {
         "length": c, "condition": condition, "error": error, "total": total,
-        "base_angle": joints.base_angle_rad.max(axis=1), "platform_angle": joints.platform_angle_rad.max(axis=1),
-        "nearest": joints.nearest_leg_m.min(axis=1), "height": joints.platform_joint_height_m.min(axis=1),
+        "base_angle": base_angle.max(axis=0), "platform_angle": platform_angle.max(axis=0),
+        "nearest": np.sqrt(nearest), "height": (position[:, 2] + legs.qp[2]).min(axis=0),
     }
+
+
+def _cone_angles(legs, q, position, base, local, limits):
+    """The legs' angles ``(6, n)`` to their base and platform joint axes (:func:`~tracker.hexapod.joints.joint_axes`:
+    the normal, or the leg at the design's home pose, turned by Q on the platform), per-pose joints."""
+    leg = legs.leg
+    home = None
+    if JointAxis.HOME in (JointAxis(limits.base_joint_axis), JointAxis(limits.platform_joint_axis)):
+        h = position[:, None, :] + local - base  # the home pose: the design's own height, level
+        h = h / np.sqrt((h * h).sum(-1))[..., None]
+        home = tuple(np.ascontiguousarray(h[..., k].T) for k in range(3))
+    if JointAxis(limits.base_joint_axis) is JointAxis.HOME:
+        base_angle = posework.cone_angle(leg, home)
+    else:  # the base normal: |l x z| = |(l_x, l_y)|
+        base_angle = np.arctan2(np.sqrt(leg[0] * leg[0] + leg[1] * leg[1]), leg[2])
+    if JointAxis(limits.platform_joint_axis) is JointAxis.HOME:
+        axis = tuple(q[:, i, 0] * home[0] + q[:, i, 1] * home[1] + q[:, i, 2] * home[2] for i in range(3))
+    else:  # Q z
+        axis = (q[:, 0, 2], q[:, 1, 2], q[:, 2, 2])
+    return base_angle, posework.cone_angle(leg, axis)
 
 
 def _derivatives(values, segment, step):
@@ -137,46 +166,70 @@ class _Poses:
     counts: np.ndarray  # (P,) poses per candidate
 
 
+_SHARED = {}  # (the passes, mount, beta_max, thin) -> one design's pose arrays: a fixed mount's are every design's
+
+
+def _one_design_poses(workspace, cone, stretches):
+    """``(alpha, beta, segment, step)`` of one design: the cone grid, then each stretch and its edges."""
+    parts_a, parts_b, parts_s, parts_h = [], [], [], []
+    if cone is not None:
+        parts_a.append(cone[0])
+        parts_b.append(cone[1])
+        parts_s.append(np.full(len(cone[0]), -1))
+        parts_h.append(np.ones(len(cone[0])))
+    for k, st in enumerate(stretches if workspace.passes else ()):
+        parts_a += [st.alpha_rad, st.edge_alpha_rad]
+        parts_b += [st.beta_rad, st.edge_beta_rad]
+        parts_s += [np.full(len(st.alpha_rad), k), np.full(len(st.edge_alpha_rad), -1)]
+        parts_h += [np.full(len(st.alpha_rad), st.step_s), np.ones(len(st.edge_alpha_rad))]
+    if not parts_a:
+        return np.zeros(0), np.zeros(0), np.zeros(0, dtype=int), np.zeros(0)
+    return (np.concatenate(parts_a), np.concatenate(parts_b), np.concatenate(parts_s).astype(int),
+            np.concatenate(parts_h))
+
+
+def _fixed_mount_stretches(workspace, mount, thin):
+    """:func:`pass_stretches` of a fixed mount, computed once per (passes, mount, thin) (the search asks every
+    generation; the answer cannot change)."""
+    key = (id(workspace.passes), mount, workspace.beta_max_rad, thin)
+    hit = _SHARED.get(key)
+    if hit is None or hit[0] is not workspace.passes:
+        if len(_SHARED) > 8:
+            _SHARED.clear()
+        hit = _SHARED[key] = (workspace.passes, pass_stretches(workspace.passes, mount.base_from_level(),
+                                                               workspace.beta_max_rad, thin))
+    return hit[1]
+
+
 def _population_poses(problem, params, cone, thin=1):
-    """The :class:`_Poses` of designs ``params`` ``(P, 8)``; ``cone`` = the grid ``(alpha, beta)`` or None."""
+    """The :class:`_Poses` of designs ``params`` ``(P, 8)``; ``cone`` = the grid ``(alpha, beta)`` or None.
+
+    Each design's poses in turn (the cone grid, then each pass stretch and its edges); segments are
+    numbered over the whole population. A fixed mount gives every design the same poses: laid once, tiled.
+    """
     workspace = problem.workspace
     mounts_free = any(v in problem.searched for v in MOUNT_VARIABLES)
-    shared = None
-    if workspace.passes and not mounts_free:
-        shared = pass_stretches(workspace.passes, Mount(params[0, 7], params[0, 5], params[0, 6]).base_from_level(),
-                                workspace.beta_max_rad, thin)
-    owner, alpha, beta, segment, step = [], [], [], [], []
-    coverage, counts = np.ones(len(params)), np.zeros(len(params), dtype=int)
-    next_segment = 0
-    for k, x in enumerate(params):
-        parts_a, parts_b, parts_s, parts_h = [], [], [], []
-        if cone is not None:
-            parts_a.append(cone[0])
-            parts_b.append(cone[1])
-            parts_s.append(np.full(len(cone[0]), -1))
-            parts_h.append(np.ones(len(cone[0])))
+    count = len(params)
+    if workspace.passes and mounts_free:
+        per = []
+        for x in params:
+            stretches, covered = pass_stretches(workspace.passes, Mount(x[7], x[5], x[6]).base_from_level(),
+                                                workspace.beta_max_rad, thin)
+            per.append((_one_design_poses(workspace, cone, stretches), covered, len(stretches)))
+    else:
+        stretches, covered = ((), 1.0)
         if workspace.passes:
-            stretches, coverage[k] = shared if shared is not None else pass_stretches(
-                workspace.passes, Mount(x[7], x[5], x[6]).base_from_level(), workspace.beta_max_rad, thin)
-            for st in stretches:
-                parts_a += [st.alpha_rad, st.edge_alpha_rad]
-                parts_b += [st.beta_rad, st.edge_beta_rad]
-                parts_s += [np.full(len(st.alpha_rad), next_segment), np.full(len(st.edge_alpha_rad), -1)]
-                parts_h += [np.full(len(st.alpha_rad), st.step_s), np.ones(len(st.edge_alpha_rad))]
-                next_segment += 1
-        n = sum(len(a) for a in parts_a)
-        counts[k] = n
-        if n:
-            owner.append(np.full(n, k))
-            alpha += parts_a
-            beta += parts_b
-            segment += parts_s
-            step += parts_h
-    if not owner:
-        empty = np.zeros(0)
-        return _Poses(np.zeros(0, dtype=int), empty, empty, np.zeros(0, dtype=int), empty, coverage, counts)
-    return _Poses(np.concatenate(owner), np.concatenate(alpha), np.concatenate(beta), np.concatenate(segment),
-                  np.concatenate(step), coverage, counts)
+            stretches, covered = _fixed_mount_stretches(workspace, Mount(params[0, 7], params[0, 5], params[0, 6]),
+                                                        thin)
+        per = [(_one_design_poses(workspace, cone, stretches), covered, len(stretches))] * count
+    counts = np.array([len(arrays[0]) for arrays, _, _ in per], dtype=int)
+    coverage = np.array([covered for _, covered, _ in per], dtype=float) if workspace.passes else np.ones(count)
+    first_segment = np.concatenate([[0], np.cumsum([n for _, _, n in per])[:-1]]).astype(int)
+    segment = np.concatenate([np.where(arrays[2] >= 0, arrays[2] + offset, -1)
+                              for (arrays, _, _), offset in zip(per, first_segment)] or [np.zeros(0, dtype=int)])
+    return _Poses(np.repeat(np.arange(count), counts), *(np.concatenate([arrays[i] for arrays, _, _ in per])
+                                                          for i in (0, 1)),
+                  segment, np.concatenate([arrays[3] for arrays, _, _ in per]), coverage, counts)
 
 
 def _reduce(values, counts, how, empty):
