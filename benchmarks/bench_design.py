@@ -3,6 +3,7 @@
     python benchmarks/bench_design.py            # the cone (the default) and --workspace both, whole runs
     python benchmarks/bench_design.py --parts    # also: the cost of one generation, and of the two zonotope routes
     python benchmarks/bench_design.py --quick    # a small search (seconds), to check the script
+    python benchmarks/bench_design.py --aim      # issue 17's aim: the example's command <= 30 s, the same design
 
 Each whole run is a fresh process (imports, pass prediction and the proof included), timed from outside,
 and starts from the paper's platform (``--config paper``: the search is seeded with the configured geometry);
@@ -15,11 +16,11 @@ import argparse
 import json
 import os
 from pathlib import Path
-import subprocess
 import sys
 import tempfile
 import time
 
+from aims import Measured, report
 from timing import run_child
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,15 +40,29 @@ EXAMPLE = [*PAPER, "--workspace", "both", *START, "--out", "config/designed-exam
 
 
 def reproduce(folder):
-    """Run the example's command in ``folder`` (the worktree's tracker first); return (seconds, same bytes?)."""
+    """Run the example's command in ``folder`` (the worktree's tracker first); return (the finished
+    :class:`timing.Child`, its JSON report, same bytes as the shipped file?)."""
     (Path(folder) / "config").mkdir(exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    start = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "tracker", "design", *EXAMPLE], cwd=folder, env=env, check=True,
-                   capture_output=True)
-    seconds = time.perf_counter() - start
+    child = run_child([sys.executable, "-m", "tracker", "design", *EXAMPLE, "--json"], folder, ok=(0,), env=env)
     made = (Path(folder) / "config" / "designed-example.toml").read_bytes()
-    return seconds, made == (ROOT / "config" / "designed-example.toml").read_bytes()
+    return child, json.loads(child.stdout), made == (ROOT / "config" / "designed-example.toml").read_bytes()
+
+
+def aim_row():
+    """Issue 17's design row: the example's command (``--workspace both``) within 30 s, writing the shipped
+    design byte for byte (a different design is reported as such: whether it is no worse is the reader's
+    call, from the worst errors printed beside it)."""
+    with tempfile.TemporaryDirectory() as folder:
+        child, doc, same = reproduce(folder)
+    d = doc["designed"]
+    worst = "; ".join(f"{part} worst {d[part]['worst_pointing_with_geometry_mrad']:.3f} mrad"
+                      for part in ("cone", "passes") if d.get(part))
+    figure = (f"{child.seconds:.1f} s wall ({child.cpu_s:.1f} s CPU), {child.peak_mb:.0f} MB; "
+              f"{doc['search']['evaluations']} designs evaluated; {worst}; "
+              f"{'the shipped design byte for byte' if same else 'a DIFFERENT design from the shipped one'}")
+    report(Measured("design", figure, child.seconds <= 30.0 and same, child.seconds, child.cpu_s, child.peak_mb,
+                    {"same_design": same, "evaluations": doc["search"]["evaluations"]}))
 
 
 def show(label, seconds, doc, status):
@@ -124,7 +139,11 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--parts", action="store_true")
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--aim", action="store_true", help="only issue 17's aim (the example's command)")
     args = parser.parse_args()
+    if args.aim:
+        aim_row()
+        return
     extra = QUICK if args.quick else []
     with tempfile.TemporaryDirectory() as folder:
         for label, options in (("cone (the default)", []), ("both (cone and the sample's passes, 14 days)",
@@ -133,7 +152,8 @@ def main():
             show(label, seconds, doc, status)
             print(f"  peak memory {rss:.0f} MB")
         if not args.quick:
-            seconds, same = reproduce(folder)
+            child, _, same = reproduce(folder)
+            seconds = child.seconds
             print(f"\nthe example's command (tracker design {' '.join(EXAMPLE)}): {seconds:.1f} s; reproduces "
                   f"config/designed-example.toml byte for byte: {'yes' if same else 'NO'}")
     if args.parts:

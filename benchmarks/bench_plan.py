@@ -8,6 +8,7 @@ Each run is a fresh process, timed whole (imports included); peak memory is the 
     python benchmarks/bench_plan.py --rates 10 100  # a subset
     python benchmarks/bench_plan.py --parts         # also the per-message costs behind the design
     python benchmarks/bench_plan.py --split --no-naive --rates 100   # where the time of the process goes
+    python benchmarks/bench_plan.py --aim           # issue 17's aims: 100 Hz <= 1.2 s; 1 kHz <= 8 s, <= 600 MB
 
 Targets (README): 100 Hz under 2 s, 1 kHz under 10 s and 600 MB, at least 5x faster than the naive way.
 """
@@ -22,6 +23,7 @@ import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # this checkout's tracker, not the installed one
+from aims import Measured, report  # noqa: E402
 from timing import run_child  # noqa: E402
 
 from scenario import write_scenario  # noqa: E402
@@ -143,14 +145,33 @@ def parts():
           f"({slow / fast:.0f}x)")
 
 
+def aim_rows():
+    """Issue 17's plan rows: the scenario's pass at 100 Hz (aim 1.2 s) and 1 kHz (aim 8 s and 600 MB)."""
+    with tempfile.TemporaryDirectory() as folder:
+        config, tle = write_scenario(folder)
+        common = ["--config", str(config), "--tle", str(tle), *PASS]
+        for rate, seconds_aim, mb_aim in ((100, 1.2, None), (1000, 8.0, 600.0)):
+            child = run_child([sys.executable, "-m", "tracker", "plan", *common, "--rate", str(rate), "--out",
+                               str(Path(folder) / "aim.mcap"), "--json"], ROOT)
+            samples = json.loads(child.stdout)["tracked"]["samples"]
+            met = child.seconds <= seconds_aim and (mb_aim is None or child.peak_mb <= mb_aim)
+            report(Measured(f"plan-{rate}", f"{child.seconds:.2f} s wall ({child.cpu_s:.2f} s CPU), "
+                            f"{child.peak_mb:.0f} MB; {samples:,} tracked samples", met, child.seconds,
+                            child.cpu_s, child.peak_mb, {"samples": samples}))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--aim", action="store_true", help="only issue 17's aims (100 Hz and 1 kHz)")
     parser.add_argument("--rates", type=float, nargs="+", default=[10.0, 100.0, 1000.0])
     parser.add_argument("--no-naive", action="store_true", help="skip the naive runs")
     parser.add_argument("--parts", action="store_true", help="also time the pieces")
     parser.add_argument("--split", action="store_true",
                         help="also show where the time of the process goes, per stage (shipped plan and each rate)")
     args = parser.parse_args()
+    if args.aim:
+        aim_rows()
+        return
     with tempfile.TemporaryDirectory() as folder:
         config, tle = write_scenario(folder)
         common = ["--config", str(config), "--tle", str(tle), *PASS]

@@ -29,13 +29,14 @@ class Child:
     code: int
 
 
-def run_child(command, cwd, ok=(0, 1)):
+def run_child(command, cwd, ok=(0, 1), env=None):
     """Run ``command`` in ``cwd``, timed from outside (imports included); SystemExit unless its exit status
     is in ``ok``. Peak memory is the child's own max RSS (``os.wait4``, so the child is reaped here; its
-    stderr goes to a file, so that neither pipe can fill while the other is read)."""
+    stderr goes to a file, so that neither pipe can fill while the other is read); ``env`` the child's
+    environment (None: this one's)."""
     with tempfile.TemporaryFile() as errors:
         start = time.perf_counter()
-        child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=errors, cwd=cwd)
+        child = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=errors, cwd=cwd, env=env)
         stdout = child.stdout.read()
         child.stdout.close()
         _, status, usage = os.wait4(child.pid, 0)

@@ -1,0 +1,29 @@
+"""Benchmark the test suite: ``python -m pytest`` as the project runs it (two workers, pyproject's addopts),
+one fresh process timed whole; issue 17's aim is 3 minutes.
+
+    python benchmarks/bench_suite.py          # prints the figure and the aim
+"""
+
+from pathlib import Path
+import re
+import sys
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from aims import Measured, report  # noqa: E402
+from timing import run_child  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def main():
+    child = run_child([sys.executable, "-m", "pytest", "-p", "no:cacheprovider"], ROOT, ok=(0, 1))
+    tail = child.stdout.decode(errors="replace").strip().splitlines()[-1] if child.stdout.strip() else ""
+    counts = dict((word, int(n)) for n, word in re.findall(r"(\d+) (passed|failed|skipped|errors?)", tail))
+    figure = (f"{child.seconds / 60:.0f}:{child.seconds % 60:04.1f} wall ({child.cpu_s:.0f} s CPU, the workers "
+              f"included); {tail.strip('= ')}")
+    report(Measured("suite", figure, child.code == 0 and child.seconds <= 180.0, child.seconds, child.cpu_s,
+                    child.peak_mb, counts))
+
+
+if __name__ == "__main__":
+    main()
