@@ -213,6 +213,34 @@ def test_pass_stretches_end_exactly_at_beta_max_and_follow_the_mount():
     assert np.array_equal(thin[0].edge_beta_rad, st.edge_beta_rad)
 
 
+def test_the_staged_score_decides_every_trial_as_the_whole_score_does():
+    """The search's staged score (the cone's ring, the rest of the cone, the passes; a trial stops once its
+    bound exceeds its target) against the whole workspace's score of every trial: the same accept/reject
+    decision for each, and the same score for each accepted one; the initial population scored whole."""
+    from tracker.hexapod.design.search import _bounded_score
+
+    hexapod = Hexapod()
+    problem = Problem(hexapod, Mount(), Workspace(True, hexapod.limits.beta_max_rad, station_passes()), SMALL)
+    cone = cone_grid(problem.workspace.beta_max_rad, 4, 5, symmetry_sector_rad(hexapod.convention))
+    rng = np.random.default_rng(5)
+    bounds = np.array([SMALL.bounds(v) for v in problem.searched])
+    points = bounds[:, 0] + rng.random((40, len(bounds))) * (bounds[:, 1] - bounds[:, 0])
+    points[0] = problem.configured.vector()[:5].clip(bounds[:, 0], bounds[:, 1])
+    whole = objective(problem, problem.full_vectors(points), evaluate(problem, problem.full_vectors(points), cone))
+    targets, count = [None], [0]
+    staged = _bounded_score(problem, cone, 1, count, targets)
+    assert np.array_equal(staged(points), whole)  # no targets yet: every trial whole
+    best = int(np.argmin(whole))
+    assert targets[0][0] == whole[best] and count[0] == 40
+    targets[0] = np.quantile(whole, rng.random(40))  # targets that some trials beat and some do not
+    trial = staged(points)
+    accepted = whole <= targets[0]
+    assert 0 < accepted.sum() < 40
+    assert np.array_equal(trial <= targets[0], accepted)
+    assert np.array_equal(trial[accepted], whole[accepted])
+    assert np.all(trial <= whole)  # each rejected trial's score a lower bound of its whole score
+
+
 def test_design_over_passes_with_a_free_mount_tilt_covers_more():
     hexapod = Hexapod()
     settings = replace(SMALL, population=5, iterations=8)

@@ -29,7 +29,10 @@ farthest vertex by its own exact route, :func:`zonotope_max_norm`), on a coarse 
 sector of the cone (the layout is invariant under turns of 120 deg and the mirror alpha -> pi - alpha
 in the ``tilt`` convention: a sector of 60 deg; the ``paper`` convention, whose yaw follows alpha, has
 no such symmetry and is searched over the whole circle at the same spacing), seeded with the
-configured geometry; then Nelder-Mead on a grid twice as fine.
+configured geometry; then Nelder-Mead on a grid twice as fine. Each trial is scored in stages (the
+cone grid's outer ring, the rest of the grid, the passes) and stops once its score over the poses so far,
+a lower bound of the whole score, exceeds the score of the design it would replace: the search takes
+the same steps as scoring every trial whole (~85 % of the trials stop after the ring or the cone).
 
 **Proof**, independent of the search's code: :func:`assess` (the library's pose validation and
 forward analysis, :func:`tracker.hexapod.boresight.max_norm_over_box`: exact over the actuator box's

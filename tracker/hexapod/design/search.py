@@ -1,14 +1,15 @@
 """The search: scipy's differential evolution over the searched variables on a coarse grid of the cone's
-symmetry sector, then Nelder-Mead on a grid twice as fine (see :mod:`tracker.hexapod.design`)."""
+symmetry sector, each trial scored in stages as far as it can still win, then Nelder-Mead on a grid twice
+as fine (see :mod:`tracker.hexapod.design`)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 
 import numpy as np
 
 from tracker.hexapod.design.evaluation import evaluate, objective
 from tracker.hexapod.design.problem import Candidate
-from tracker.hexapod.design.settings import VARIABLES
+from tracker.hexapod.design.settings import MOUNT_VARIABLES, VARIABLES
 from tracker.hexapod.design.workspace import cone_grid, symmetry_sector_rad
 
 
@@ -58,6 +59,9 @@ def search(problem, progress=None):
         evaluations[0] += len(params)
         return objective(problem, params, evaluate(problem, params, grid, thin=thin))
 
+    targets = [None]  # the population's energies: what each trial must beat (scipy's deferred updating)
+    bounded = _bounded_score(problem, coarse, thin, evaluations, targets)
+
     if not names:
         best = problem.full_vectors(np.zeros((1, 0)))[0]
         value = float(score(np.zeros((1, 0)), fine)[0])
@@ -70,11 +74,12 @@ def search(problem, progress=None):
     generations = [0]
 
     def callback(intermediate_result):
+        targets[0] = np.array(intermediate_result.population_energies, dtype=float)
         generations[0] += 1
         if progress:
             progress(min(generations[0] / settings.iterations, 1.0) * 0.8)
 
-    result = differential_evolution(lambda x: score(np.asarray(x).T, coarse), bounds, seed=settings.seed,
+    result = differential_evolution(lambda x: bounded(np.asarray(x).T), bounds, seed=settings.seed,
                                     popsize=settings.population, maxiter=settings.iterations, vectorized=True,
                                     updating="deferred", polish=False, x0=start, callback=callback, tol=1e-3)
     lower, upper = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
@@ -96,6 +101,83 @@ def search(problem, progress=None):
                           evaluations[0], _count(coarse), _count(fine), float(min(polished.fun, refined(u0))),
                           str(result.message))
     return Candidate.from_vector(best, problem.hexapod.geometry), record
+
+
+def _bounded_score(problem, cone, thin, evaluations, targets):
+    """The search's score of a population ``(P, k)``, each trial taken only as far as it can still win.
+
+    The score cannot fall as poses are added (every margin is a minimum and every error a maximum over the
+    poses, and the score grows as they worsen; a feasible design scores below 10.1, an infeasible one 100 or
+    more): the score over some of the poses is a lower bound of the whole workspace's. With scipy's
+    deferred updating a trial replaces its target only if its score is no higher (``trial <= target``),
+    so a trial whose bound is already higher is rejected whatever its other poses hold. The poses come in
+    stages, the likeliest to decide first: the cone grid's outer ring (beta_max: the longest and shortest
+    legs, the largest joint angles and errors), the rest of the cone, the passes; after each, the trials
+    whose bound exceeds their target stop there with the bound, the others go on, and the search takes the
+    same steps as scoring every trial whole. ``targets[0]``: the population's energies, in trial order
+    (after the first generation scipy's callback gives them; after the initial population, the same
+    promotion of the best to the front). With a free mount (the coverage term) it is the whole score.
+    """
+    workspace = problem.workspace
+    if any(v in problem.searched for v in MOUNT_VARIABLES):
+        stages = [(problem, cone)]
+    else:
+        stages = []
+        if cone is not None:
+            ring = cone[1] == cone[1].max()
+            cone_only = replace(problem, workspace=replace(workspace, passes=()))
+            stages += [(cone_only, (cone[0][ring], cone[1][ring])), (cone_only, (cone[0][~ring], cone[1][~ring]))]
+        if workspace.passes:
+            stages.append((replace(problem, workspace=replace(workspace, cone=False)), None))
+        stages = [(sub, grid) for sub, grid in stages if grid is None or len(grid[0])]
+
+    def bounded(points):
+        params = problem.full_vectors(points)
+        evaluations[0] += len(params)
+        first = targets[0] is None or len(targets[0]) != len(params)
+        live = np.arange(len(params))
+        metrics, score = None, np.empty(len(params))
+        for k, (sub, grid) in enumerate(stages):
+            part = evaluate(sub, params[live], grid, thin=thin)
+            metrics = part if metrics is None else _merged(metrics, part, bool(sub.workspace.passes))
+            score[live] = objective(problem, params[live], metrics)
+            if k + 1 < len(stages) and not first:
+                going = score[live] <= targets[0][live]
+                live, metrics = live[going], {name: v[going] for name, v in metrics.items()}
+                if not len(live):
+                    break
+        if targets[0] is None:  # scipy puts the initial population's best first before the first generation
+            targets[0] = score.copy()
+            best = int(np.argmin(targets[0]))
+            targets[0][[0, best]] = targets[0][[best, 0]]
+        return score
+
+    return bounded
+
+
+#: how the metrics of two sets of poses of the same designs combine (:func:`evaluate`'s keys)
+_MAX = ("error", "total", "condition", "length_max", "base_angle", "platform_angle")
+_MIN = ("length_min", "nearest", "height")
+
+
+def _merged(before, part, along_passes):
+    """The metrics of two sets of poses of the same designs together, as :func:`evaluate` of both gives them
+    (the maxima and minima exactly, a NaN pose's NaN kept; the fractions weighted by the pose counts).
+    ``along_passes``: ``part`` holds the passes (its coverage, speed and acceleration; the poses before it
+    count as standing still, 0, when it has none)."""
+    has = part["poses"] > 0
+    out = {"poses": before["poses"] + part["poses"]}
+    for k in _MAX:
+        out[k] = np.where(has, np.maximum(before[k], part[k]), before[k])
+    for k in _MIN:
+        out[k] = np.where(has, np.minimum(before[k], part[k]), before[k])
+    for k in ("fraction", "fraction_with_geometry"):
+        with np.errstate(invalid="ignore"):
+            out[k] = (before[k] * before["poses"] + np.where(has, part[k] * part["poses"], 0.0)) / out["poses"]
+    out["coverage"] = part["coverage"] if along_passes else before["coverage"]
+    for k in ("speed", "acceleration"):
+        out[k] = np.where(has, np.maximum(part[k], 0.0), 0.0) if along_passes else before[k]
+    return out
 
 
 def _count(grid):
