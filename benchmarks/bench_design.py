@@ -9,7 +9,8 @@ Each whole run is a fresh process (imports, pass prediction and the proof includ
 and starts from the paper's platform (``--config paper``: the search is seeded with the configured geometry);
 it prints the design found, its pointing over the cone, and its margins. The figures go in the README.
 The last run is the command that made ``config/designed-example.toml``, run in a scratch folder, and its
-output is compared with the shipped file byte for byte (the example is shipped because it reproduces).
+output is compared with the shipped file: byte for byte, or every table of the shipped file the same (the
+example is shipped because it reproduces; a file written by a newer tracker may add tables).
 """
 
 import argparse
@@ -22,6 +23,7 @@ import time
 
 from aims import Measured, report
 from timing import run_child
+import tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 START = ["--start", "2026-12-14T00:00:00Z"]  # the shipped sample's epoch: its 14-day validity is the window
@@ -41,12 +43,24 @@ EXAMPLE = [*PAPER, "--workspace", "both", *START, "--out", "config/designed-exam
 
 def reproduce(folder):
     """Run the example's command in ``folder`` (the worktree's tracker first); return (the finished
-    :class:`timing.Child`, its JSON report, same bytes as the shipped file?)."""
+    :class:`timing.Child`, its JSON report, how it compares with the shipped file: :func:`compare`)."""
     (Path(folder) / "config").mkdir(exist_ok=True)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     child = run_child([sys.executable, "-m", "tracker", "design", *EXAMPLE, "--json"], folder, ok=(0,), env=env)
     made = (Path(folder) / "config" / "designed-example.toml").read_bytes()
-    return child, json.loads(child.stdout), made == (ROOT / "config" / "designed-example.toml").read_bytes()
+    return child, json.loads(child.stdout), compare(made, (ROOT / "config" / "designed-example.toml").read_bytes())
+
+
+def compare(made, shipped):
+    """``"byte for byte"``, ``"the same design (...)"`` when every table of the shipped file is the same and
+    the written file only adds tables (settings the shipped file predates), or ``""`` (a different design)."""
+    if made == shipped:
+        return "byte for byte"
+    a, b = tomllib.loads(made.decode()), tomllib.loads(shipped.decode())
+    if all(a.get(table) == value for table, value in b.items()):
+        added = ", ".join(sorted(set(a) - set(b)))
+        return f"the same design (every table of the shipped file; the written one adds {added})"
+    return ""
 
 
 def aim_row():
@@ -60,9 +74,9 @@ def aim_row():
                       for part in ("cone", "passes") if d.get(part))
     figure = (f"{child.seconds:.1f} s wall ({child.cpu_s:.1f} s CPU), {child.peak_mb:.0f} MB; "
               f"{doc['search']['evaluations']} designs evaluated; {worst}; "
-              f"{'the shipped design byte for byte' if same else 'a DIFFERENT design from the shipped one'}")
-    report(Measured("design", figure, child.seconds <= 30.0 and same, child.seconds, child.cpu_s, child.peak_mb,
-                    {"same_design": same, "evaluations": doc["search"]["evaluations"]}))
+              f"{'the shipped design, ' + same if same else 'a DIFFERENT design from the shipped one'}")
+    report(Measured("design", figure, child.seconds <= 30.0 and bool(same), child.seconds, child.cpu_s,
+                    child.peak_mb, {"same_design": bool(same), "evaluations": doc["search"]["evaluations"]}))
 
 
 def show(label, seconds, doc, status):
@@ -155,7 +169,7 @@ def main():
             child, _, same = reproduce(folder)
             seconds = child.seconds
             print(f"\nthe example's command (tracker design {' '.join(EXAMPLE)}): {seconds:.1f} s; reproduces "
-                  f"config/designed-example.toml byte for byte: {'yes' if same else 'NO'}")
+                  f"config/designed-example.toml: {same or 'NO'}")
     if args.parts:
         print("\nParts:")
         parts()

@@ -16,13 +16,17 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def main():
-    child = run_child([sys.executable, "-m", "pytest", "-p", "no:cacheprovider"], ROOT, ok=(0, 1))
-    tail = child.stdout.decode(errors="replace").strip().splitlines()[-1] if child.stdout.strip() else ""
+    child = run_child([sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-rfE"], ROOT, ok=(0, 1))
+    lines = child.stdout.decode(errors="replace").strip().splitlines()
+    tail = lines[-1] if lines else ""
+    failed = [line.split()[1] for line in lines if line.startswith(("FAILED ", "ERROR "))]
+    for name in failed:
+        print(f"  failed: {name}")
     counts = dict((word, int(n)) for n, word in re.findall(r"(\d+) (passed|failed|skipped|errors?)", tail))
     figure = (f"{child.seconds / 60:.0f}:{child.seconds % 60:04.1f} wall ({child.cpu_s:.0f} s CPU, the workers "
               f"included); {tail.strip('= ')}")
     report(Measured("suite", figure, child.code == 0 and child.seconds <= 180.0, child.seconds, child.cpu_s,
-                    child.peak_mb, counts))
+                    child.peak_mb, dict(counts, failed_tests=failed)))
 
 
 if __name__ == "__main__":
