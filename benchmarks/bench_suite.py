@@ -23,7 +23,7 @@ def main():
     for name in failed:
         print(f"  failed: {name}")
     counts = dict((word, int(n)) for n, word in re.findall(r"(\d+) (passed|failed|skipped|errors?)", tail))
-    figure = (f"{child.seconds / 60:.0f}:{child.seconds % 60:04.1f} wall ({child.cpu_s:.0f} s CPU, the workers "
+    figure = (f"{int(child.seconds // 60)}:{child.seconds % 60:04.1f} wall ({child.cpu_s:.0f} s CPU, the workers "
               f"included); {tail.strip('= ')}")
     report(Measured("suite", figure, child.code == 0 and child.seconds <= 180.0, child.seconds, child.cpu_s,
                     child.peak_mb, dict(counts, failed_tests=failed)))
