@@ -28,6 +28,7 @@ from tracker.hexapod.design import (
     zonotope_max_norm,
 )
 from tracker.hexapod.geometry import PlatformGeometry
+from tracker.hexapod.joints import JointAxis
 from tracker.hexapod.platform import Hexapod
 from tracker.hexapod.validate import validate_poses
 
@@ -67,8 +68,12 @@ def test_the_two_exact_zonotope_routes_agree_with_every_vertex(rng, k):
     assert np.hypot(vertex[:, 0], vertex[:, 1]) == pytest.approx(fast, rel=1e-13)
 
 
-def test_the_search_route_equals_the_library_route():
-    problem = cone_problem()
+@pytest.mark.parametrize("axis", ["normal", "home"])
+def test_the_search_route_equals_the_library_route(axis):
+    hexapod = Hexapod()
+    hexapod = replace(hexapod, limits=replace(hexapod.limits, base_joint_axis=JointAxis(axis),
+                                              platform_joint_axis=JointAxis(axis)))
+    problem = cone_problem(hexapod=hexapod)
     alpha, beta = cone_grid(problem.workspace.beta_max_rad, 24, 7)
     candidate = Candidate(PROBE)
     metrics = evaluate(problem, candidate.vector()[None], (alpha, beta))
@@ -81,6 +86,7 @@ def test_the_search_route_equals_the_library_route():
     assert metrics["platform_angle"][0] == pytest.approx(v.joints.platform_angle_rad.max(), rel=1e-12)
     assert metrics["base_angle"][0] == pytest.approx(v.joints.base_angle_rad.max(), rel=1e-12)
     assert metrics["nearest"][0] == pytest.approx(v.joints.nearest_leg_m.min(), rel=1e-12)
+    assert metrics["height"][0] == pytest.approx(v.joints.platform_joint_height_m.min(), rel=1e-13)
     assert metrics["fraction_with_geometry"][0] == np.mean(v.pointing_error_with_geometry_rad <= 3.5449124284e-3)
     # a batch of designs is each design alone
     batch = np.stack([candidate.vector(), Candidate(PlatformGeometry()).vector(), candidate.vector()])
@@ -205,6 +211,34 @@ def test_pass_stretches_end_exactly_at_beta_max_and_follow_the_mount():
     thin, _ = pass_stretches(passes, Mount().base_from_level(), beta_max, thin=10)
     assert len(thin[0].alpha_rad) == math.ceil(len(st.alpha_rad) / 10) and thin[0].step_s == 10.0
     assert np.array_equal(thin[0].edge_beta_rad, st.edge_beta_rad)
+
+
+def test_the_staged_score_decides_every_trial_as_the_whole_score_does():
+    """The search's staged score (the cone's ring, the rest of the cone, the passes; a trial stops once its
+    bound exceeds its target) against the whole workspace's score of every trial: the same accept/reject
+    decision for each, and the same score for each accepted one; the initial population scored whole."""
+    from tracker.hexapod.design.search import _bounded_score
+
+    hexapod = Hexapod()
+    problem = Problem(hexapod, Mount(), Workspace(True, hexapod.limits.beta_max_rad, station_passes()), SMALL)
+    cone = cone_grid(problem.workspace.beta_max_rad, 4, 5, symmetry_sector_rad(hexapod.convention))
+    rng = np.random.default_rng(5)
+    bounds = np.array([SMALL.bounds(v) for v in problem.searched])
+    points = bounds[:, 0] + rng.random((40, len(bounds))) * (bounds[:, 1] - bounds[:, 0])
+    points[0] = problem.configured.vector()[:5].clip(bounds[:, 0], bounds[:, 1])
+    whole = objective(problem, problem.full_vectors(points), evaluate(problem, problem.full_vectors(points), cone))
+    targets, count = [None], [0]
+    staged = _bounded_score(problem, cone, 1, count, targets)
+    assert np.array_equal(staged(points), whole)  # no targets yet: every trial whole
+    best = int(np.argmin(whole))
+    assert targets[0][0] == whole[best] and count[0] == 40
+    targets[0] = np.quantile(whole, rng.random(40))  # targets that some trials beat and some do not
+    trial = staged(points)
+    accepted = whole <= targets[0]
+    assert 0 < accepted.sum() < 40
+    assert np.array_equal(trial <= targets[0], accepted)
+    assert np.array_equal(trial[accepted], whole[accepted])
+    assert np.all(trial <= whole)  # each rejected trial's score a lower bound of its whole score
 
 
 def test_design_over_passes_with_a_free_mount_tilt_covers_more():

@@ -28,17 +28,13 @@ from tracker.hexapod.attitude import (
     rotation_matrix,
     yaw_rad,
 )
-from tracker.hexapod.boresight import boresight_rows, max_norm_over_box
-from tracker.hexapod.envelopes import envelope_rss_m, envelope_worst_m, sensitivities
-from tracker.hexapod.joints import joint_state
-from tracker.hexapod.kinematics import condition_number, jacobian_from_legs
 from tracker.hexapod.limits import Violation, joint_flags, leg_flags, pose_flags, within_limits
-from tracker.linalg import angle_between_rad
+from tracker.hexapod.posework import pose_work
+from tracker.linalg import angle_between_rad, hermite, knot_derivatives
 from tracker.plan.budget import (
     calibrated_covariance,
     calibrated_geometry_error_rad,
     concatenate,
-    hexapod_geometry_error_rad,
     sky_terms,
 )
 from tracker.plan.motion import PHASES, Phase, timeline
@@ -48,8 +44,7 @@ from tracker.sky.orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_li
 from tracker.sky.pointing import pointing
 from tracker.timeutil import iso_ns, utc_ns
 
-CHUNK_SAMPLES = 20_000  # bounds the (N, 6, 9) and (N, 6, 6) temporaries: ~40 MB per chunk
-JOINT_CHUNK_SAMPLES = 4096  # bounds the joint checks' (n, 15, 3) temporaries: ~1.5 MB each
+CHUNK_SAMPLES = 20_000  # poses per job of the pool (the pose work runs on them block by block)
 PENDING_CHUNKS = 3  # chunks whose results wait in the pool at most (their arrays are copied out as they finish)
 
 
@@ -205,34 +200,23 @@ def _derivatives(values, rate_hz):
 def _pose_chunk(alpha, beta, position, hexapod, geometry_covariance=None):
     """IK, envelopes, conditioning, the actuator and the geometry pointing errors and the joints for one chunk.
 
-    ``geometry_covariance`` ``(47, 47)``: a calibration's posterior (the mount's block in base axes), whose k-sigma
-    boresight error replaces the ``[error_budget]``'s (:func:`~tracker.plan.budget.calibrated_geometry_error_rad`).
+    :func:`~tracker.hexapod.posework.pose_work` (the lengths bit for bit those of
+    :func:`~tracker.hexapod.envelopes.sensitivities`). ``geometry_covariance`` ``(47, 47)``: a calibration's
+    posterior (the mount's block in base axes), whose k-sigma boresight error replaces the ``[error_budget]``'s
+    (:func:`~tracker.plan.budget.calibrated_geometry_error_rad`).
     """
-    geometry, limits = hexapod.geometry, hexapod.limits
-    sens, length = sensitivities(position, alpha, beta, hexapod.convention, geometry)
-    q = rotation_matrix(alpha, beta, hexapod.convention)
-    jac = jacobian_from_legs(sens[..., 0:3], np.swapaxes(q @ geometry.platform_joints_m().T, 1, 2))  # dc/dr = u
-    condition = condition_number(jac)
-    boresight = q[:, :, 2] if geometry.boresight_rad is None else q @ geometry.boresight()
-    across = boresight_rows(jac, boresight)
-    error = max_norm_over_box(across * hexapod.actuator_tolerance_m)  # actuator_pointing_error_rad, rows reused
-    error = np.where(np.isfinite(error), error, np.inf)
-    if geometry_covariance is None:
-        geometry_error = hexapod_geometry_error_rad(sens, across, hexapod.budget)
-    else:
+    geometry = hexapod.geometry
+    work = pose_work(alpha, beta, position, hexapod, geometry_error=geometry_covariance is None)
+    geometry_error = work.geometry_error_rad
+    if geometry_covariance is not None:
+        q = rotation_matrix(alpha, beta, hexapod.convention)
         geometry_error = calibrated_geometry_error_rad(np.broadcast_to(position, (len(q), 3)), q, geometry,
                                                        geometry_covariance, hexapod.calibration.budget_sigma)
-    joints = np.empty((4, len(alpha), 6))  # base angle, platform angle, nearest leg, platform joint height
-    bits = np.empty((len(alpha), 6), dtype=np.int64)
-    for start in range(0, len(alpha), JOINT_CHUNK_SAMPLES):  # the 15 leg pairs' temporaries are (n, 15, 3)
-        part = slice(start, start + JOINT_CHUNK_SAMPLES)
-        state = joint_state(position, q[part], geometry.base_joints_m(), geometry.platform_joints_m(),
-                            geometry.home_position_m, limits.base_joint_axis, limits.platform_joint_axis)
-        joints[:, part] = (state.base_angle_rad, state.platform_angle_rad, state.nearest_leg_m,
-                           state.platform_joint_height_m)
-        bits[part] = joint_flags(state, limits)
-    return (length, envelope_worst_m(sens, hexapod.budget), envelope_rss_m(sens, hexapod.budget), condition, error,
-            geometry_error, joints, bits)
+    state = work.joints
+    joints = np.stack([state.base_angle_rad, state.platform_angle_rad, state.nearest_leg_m,
+                       state.platform_joint_height_m])  # base angle, platform angle, nearest leg, joint height
+    return (work.length_m, work.worst_m, work.rss_m, work.condition, work.pointing_error_rad, geometry_error, joints,
+            joint_flags(state, hexapod.limits))
 
 
 def distinct_poses(alpha_rad, beta_rad):
@@ -333,19 +317,24 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     geometry_covariance, geometry_source = calibrated_covariance(hexapod.calibration, station)
     work, inverse = distinct_poses(alpha, beta)
     work_alpha, work_beta = alpha[work], beta[work]
-    n = len(work)
-    length, worst, rss = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
-    condition, error, geometry_error = np.empty(n), np.empty(n), np.empty(n)
-    base_angle, platform_angle, nearest, height = (np.empty((n, 6)) for _ in range(4))
-    joint_bits = np.empty((n, 6), dtype=np.int64)
-    # The pose work of a chunk (IK, envelopes, Jacobian, LAPACK) runs on a pool of two threads: numpy
-    # releases the GIL in it, so the two cores share it (benchmarks/bench_plan.py).
+    n, total = len(work), len(alpha)
+    # every sample's arrays, written at the first sample of its distinct pose (contiguous runs: slices), the
+    # repeats of a pose copied after: no second set of arrays of the distinct poses (at 1 kHz, 300 MB)
+    length, worst, rss = np.empty((total, 6)), np.empty((total, 6)), np.empty((total, 6))
+    condition, error, geometry_error = np.empty(total), np.empty(total), np.empty(total)
+    base_angle, platform_angle, nearest, height = (np.empty((total, 6)) for _ in range(4))
+    joint_bits = np.empty((total, 6), dtype=np.int64)
+    # The pose work of a chunk runs on a pool of two threads: numpy releases the GIL in it, so the two cores
+    # share it (benchmarks/bench_plan.py).
     from concurrent.futures import ThreadPoolExecutor
 
     def collect(part, job):
-        (length[part], worst[part], rss[part], condition[part], error[part], geometry_error[part], joints,
-         joint_bits[part]) = job.result()
-        base_angle[part], platform_angle[part], nearest[part], height[part] = joints
+        rows = work[part]
+        if rows[-1] - rows[0] == len(rows) - 1:
+            rows = slice(int(rows[0]), int(rows[-1]) + 1)
+        (length[rows], worst[rows], rss[rows], condition[rows], error[rows], geometry_error[rows], joints,
+         joint_bits[rows]) = job.result()
+        base_angle[rows], platform_angle[rows], nearest[rows], height[rows] = joints
         if progress:
             progress(0.3 + 0.6 * part.stop / n)
 
@@ -359,10 +348,12 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
                 collect(*jobs.pop(0))
         for part, job in jobs:
             collect(part, job)
-    if n < len(alpha):  # every sample gets the pose work of its distinct pose
-        (length, worst, rss, condition, error, geometry_error, base_angle, platform_angle, nearest, height,
-         joint_bits) = (values[inverse] for values in (length, worst, rss, condition, error, geometry_error,
-                                                       base_angle, platform_angle, nearest, height, joint_bits))
+    if n < total:  # every sample gets the pose work of its distinct pose
+        source = work[inverse]
+        repeat = np.flatnonzero(source != np.arange(total))
+        for values in (length, worst, rss, condition, error, geometry_error, base_angle, platform_angle, nearest,
+                       height, joint_bits):
+            values[repeat] = values[source[repeat]]
     velocity, acceleration = _derivatives(length, rate_hz)
     legs = leg_flags(length, velocity, acceleration, limits) | joint_bits
     tilt = beta
@@ -407,13 +398,15 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
 def _boresight_sun_separation(observation, origin, coarse, offsets, alpha, beta, station, interpolate):
     """The angle between the platform's boresight and the Sun at every sample (the Sun interpolated, and held
     at the coarse run's ends for the moments outside it)."""
-    if interpolate:
+    if interpolate:  # the Sun alone, as interpolate_line_of_sight interpolates it (the same doubles)
         knots = coarse.offset_s
-        g = interpolate_line_of_sight(coarse, np.clip(offsets, knots[2], knots[-3]))
+        sun = hermite(knots, coarse.sun_enu, knot_derivatives(knots[1] - knots[0], coarse.sun_enu),
+                      np.clip(offsets, knots[2], knots[-3]))
+        sun_enu = sun / np.linalg.norm(sun, axis=1)[:, None]
     else:
-        g = sample_line_of_sight(observation, origin, offsets)
+        sun_enu = sample_line_of_sight(observation, origin, offsets).sun_enu
     boresight_enu = direction_from_angles(alpha, beta) @ station.base_from_enu()
-    return angle_between_rad(boresight_enu, g.sun_enu)
+    return angle_between_rad(boresight_enu, sun_enu)
 
 
 def _pass_track(observation, origin, coarse, offsets, time_ns, pointing_settings, trajectory_ns):
