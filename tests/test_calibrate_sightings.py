@@ -193,7 +193,7 @@ def test_plan_simulate_fit_check_and_track_a_night(tmp_path, capsys):
         assert code == 0, err
         assert low < json.loads(out)["residuals"]["rms_sigma"] < high, (config, out)
     # the schedule's recording streamed to the controller simulator over loopback, 20x faster
-    with ControllerSim("127.0.0.1", port=0, initial_length_mm=trajectory.length_mm[0], lag_s=0.02,
+    with ControllerSim("127.0.0.1", port=0, initial_length_mm=trajectory.length_mm[0], lag_s=0.02, watchdog_ms=3000,
                        speed_max_mm_s=1e4, acceleration_max_mm_s2=1e6) as sim:
         host, port = sim.address
         code, out, err = run(capsys, "track", "--controller", f"{host}:{port}", "--replay", str(recording),

@@ -436,7 +436,7 @@ def test_a_rehearsal_of_a_protobuf_plan_records_protobuf_plan_channels_on_the_ru
     plan = ["--config", short_pass, "--start", "2026-12-14T00:00:00Z", "--rate", "5"]
     out = tmp_path / "track.mcap"
     planned = None
-    with ControllerSim("127.0.0.1", port=0, initial_length_mm=1000.0, speed_max_mm_s=1e4,
+    with ControllerSim("127.0.0.1", port=0, initial_length_mm=1000.0, speed_max_mm_s=1e4, watchdog_ms=3000,
                        acceleration_max_mm_s2=1e6) as sim:
         host, port = sim.address
         code, _, err = run(capsys, "track", *plan, "--encoding", "protobuf", "--controller", f"{host}:{port}",
@@ -458,7 +458,7 @@ def test_a_rehearsal_of_a_protobuf_plan_records_protobuf_plan_channels_on_the_ru
     assert recorded == computed and len(planned.time_ns) == len(found["/hexapod/legs"])
     # and that recording replayed (its protobuf messages copied a block at a time onto a new timeline)
     again = tmp_path / "again.mcap"
-    with ControllerSim("127.0.0.1", port=0, initial_length_mm=1000.0, speed_max_mm_s=1e4,
+    with ControllerSim("127.0.0.1", port=0, initial_length_mm=1000.0, speed_max_mm_s=1e4, watchdog_ms=3000,
                        acceleration_max_mm_s2=1e6) as sim:
         host, port = sim.address
         code, _, err = run(capsys, "track", "--replay", str(out), "--config", short_pass, "--controller",
