@@ -15,7 +15,7 @@ import pytest
 from test_live_sim import Raw, later, points
 
 import tracker.live.sim as sim_module
-from tracker.live.sim import ControllerSim
+from tracker.live.sim import MAX_OVERFLOW, ControllerSim
 
 ROOT = Path(__file__).resolve().parents[1]
 SETPOINT_TAIL = " 1000.0000" * 6 + " 0.0000" * 6
@@ -90,8 +90,8 @@ def test_268_idle_connections_under_256_descriptors_do_not_kill_it(child_factory
             refused += sock.recv(100) == b"ERR STATE too many connections\n"
         except OSError:
             pass
-    assert refused == 268 - 16
-    time.sleep(1.0)  # the idle ones are now older than a second: a client that says HELLO gets a place
+    assert refused == 268 - 16 - MAX_OVERFLOW  # 16 more are kept a second for a STOP, then told
+    time.sleep(1.2)  # the idle ones are now older than a second: a client that says HELLO gets a place
     assert hello(child.address) == "OK tracker-sim 5000 500"
     for sock in idle:
         sock.close()

@@ -120,6 +120,27 @@ def test_stop_without_hello_stops():
         button.close()
 
 
+def test_stop_works_with_every_place_taken_by_observers():
+    """15 observers that said HELLO and the owner fill the cap of 16: a 17th connection's STOP was refused unread
+    (ERR STATE too many connections) and the run went on. Now it is carried out; anything else is refused."""
+    with ControllerSim("127.0.0.1", port=0, watchdog_ms=5000, max_connections=16) as sim:
+        owner = Raw(sim.address)
+        owner.ask("HELLO tracker 1 6")
+        observers = [Raw(sim.address) for _ in range(15)]
+        assert all(o.ask("HELLO tracker 1 6").endswith("observer") for o in observers)
+        t = later(2000)
+        owner.ask("APPEND 1", *points([t]))
+        owner.ask(f"START {t}")
+        other = Raw(sim.address)
+        assert other.ask("STATUS") == "ERR STATE too many connections"
+        button = Raw(sim.address)
+        assert button.ask("STOP") == "OK"
+        wait_for(lambda: sim.status().state == "STOPPED")
+        assert sim.resources()["connections"] == 16  # the two beyond the cap are closed
+        for conn in [owner, other, button, *observers]:
+            conn.close()
+
+
 def test_append_beyond_the_free_capacity_is_refused_before_its_lines(sim):
     raw = Raw(sim.address, timeout_s=5.0)
     raw.ask("HELLO tracker 1 6")

@@ -13,7 +13,8 @@ import pytest
 
 from tracker.exceptions import ConfigError
 from tracker.live.protocol import MAX_LINE_BYTES, format_setpoint, parse_status
-from tracker.live.sim import ControllerSim, Fault, parse_fault, run_controller_sim
+from tracker.live.sim import ControllerSim, Fault, parse_fault
+from tracker.live.sim_run import run_controller_sim
 
 MS = 1_000_000
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -208,7 +209,8 @@ def test_run_controller_sim_ends_on_stop_event_and_reports_a_busy_port():
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_controller_sim_process_stops_cleanly_on_signals(signum):
-    code = "import sys; from tracker.live.sim import run_controller_sim; sys.exit(run_controller_sim('127.0.0.1:0'))"
+    code = ("import sys; from tracker.live.sim_run import run_controller_sim; "
+            "sys.exit(run_controller_sim('127.0.0.1:0'))")
     process = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
         first = process.stderr.readline()

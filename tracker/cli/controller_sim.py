@@ -48,7 +48,7 @@ def add_parser(verbs):
 def run(args, out):
     from tracker.exceptions import ConfigError
     from tracker.live.protocol import load_token
-    from tracker.live.sim import run_controller_sim
+    from tracker.live.sim_run import run_controller_sim
 
     options = {"speed_max_mm_s": args.speed_max_mm_s, "acceleration_max_mm_s2": args.acceleration_max_mm_s2,
                "name": args.name, "max_connections": args.max_connections, "allow_remote": args.allow_remote,

@@ -3,7 +3,7 @@
 The protocol and the actuators are :class:`tracker.live.controller.ControllerCore`'s; this module
 adds the transport (one thread, ``selectors``, up to ``max_connections`` connections sharing one
 controller), the injected faults (:mod:`tracker.live.faults`), and the blocking entry point
-:func:`run_controller_sim`.
+:func:`tracker.live.sim_run.run_controller_sim`.
 
 What one peer can take from it is bounded, so that no client, however it behaves, can knock it over:
 
@@ -11,6 +11,11 @@ What one peer can take from it is bounded, so that no client, however it behaves
   connections`` and closed, unless the oldest connection that has not said HELLO for
   ``EVICT_AFTER_S`` is closed (with that line) to make room for it, so that idle connections cannot
   lock out a client; a connection without a successful HELLO after ``HELLO_TIMEOUT_S`` is closed;
+* STOP always works, even with every place taken (by observers that said HELLO): up to
+  ``MAX_OVERFLOW`` connections beyond the cap are kept for ``OVERFLOW_S`` to read one line: ``STOP``
+  is carried out (``OK``), anything else answered ``ERR STATE too many connections``, and then they are
+  closed; with those full too, the oldest that has sent nothing for ``OVERFLOW_EVICT_S`` makes room (a
+  client sending STOP sends it at once: a flood of silent connections cannot hold its place);
 * running out of file descriptors on accept (EMFILE, ENFILE) is survived: a descriptor kept in
   reserve is freed to accept the connection and close it with ``ERR STATE too many connections``;
   the listener stays open, and one line on stderr says so at most once a second;
@@ -26,9 +31,7 @@ token never appears in what it logs or reports.
 import errno
 import os
 import selectors
-import signal
 import socket
-import sys
 import threading
 import time
 
@@ -44,10 +47,9 @@ from tracker.live.protocol import (
     format_address,
     format_error,
     is_loopback,
-    parse_address,
 )
 
-__all__ = ["FAULT_KINDS", "Fault", "parse_fault", "ControllerSim", "run_controller_sim"]
+__all__ = ["FAULT_KINDS", "Fault", "parse_fault", "ControllerSim"]
 
 # the transport wakes at least this often to advance the actuators and the watchdog; the motion
 # does not depend on it (it is computed on the 1 ms grid, and brought up to date on every line)
@@ -56,6 +58,9 @@ MAX_CONNECTIONS = 16
 MAX_UNSENT_BYTES = 64 * 1024
 HELLO_TIMEOUT_S = 10.0
 EVICT_AFTER_S = 1.0
+MAX_OVERFLOW = 16  # connections beyond max_connections, kept only to read a STOP
+OVERFLOW_S = 1.0  # how long such a connection may take to send its line
+OVERFLOW_EVICT_S = 0.1  # an overflow connection silent this long may make room for another
 ACCEPT_PAUSE_S = 0.1  # no descriptor even in reserve: accepting waits this long (the listener stays open)
 _OUT_OF_DESCRIPTORS = (errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM)
 
@@ -69,6 +74,7 @@ class _Connection:
         self.inbox = bytearray()
         self.outbox = bytearray()
         self.discarding = False  # inside an overlong line: drop bytes up to its newline
+        self.overflow = False  # beyond the cap: one line read (STOP carried out), then closed
 
 
 def _closing(session):
@@ -289,23 +295,51 @@ class ControllerSim:
         peer = format_address(*peer[:2])
         if len(self._connections) >= self.max_connections:
             self._catch_up()
-        if len(self._connections) >= self.max_connections:
+        overflow = False
+        if len(self._connections) - self._overflowing() >= self.max_connections:
             now = time.monotonic()
-            idle = [c for c in self._connections if not c.session.hello and now - c.opened_s >= EVICT_AFTER_S]
-            if not idle:
-                self._refuse_socket(sock, "too many connections")
-                self._on_event(f"connection from {peer} refused ({self.max_connections} open)")
-                return
-            self._refuse(idle[0], "too many connections")
+            idle = [c for c in self._connections
+                    if not c.overflow and not c.session.hello and now - c.opened_s >= EVICT_AFTER_S]
+            if idle:
+                self._refuse(idle[0], "too many connections")
+            else:
+                waiting = [c for c in self._connections if c.overflow]
+                if len(waiting) >= MAX_OVERFLOW:
+                    if now - waiting[0].opened_s < OVERFLOW_EVICT_S or waiting[0].inbox:
+                        self._refuse_socket(sock, "too many connections")
+                        self._on_event(f"connection from {peer} refused ({self.max_connections} open)")
+                        return
+                    self._refuse(waiting[0], "too many connections")
+                overflow = True
         sock.setblocking(False)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # replies are small and awaited
         # replies are small and awaited: a kernel buffer of the same bound finds a client that does not read
         # after a few thousand replies rather than after megabytes of autotuned buffer
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, MAX_UNSENT_BYTES)
         conn = _Connection(sock, peer)
+        conn.overflow = overflow
         self._connections.append(conn)
         self._selector.register(sock, selectors.EVENT_READ, conn)
-        self._on_event(f"connection from {conn.peer}")
+        if overflow:
+            self._on_event(f"connection from {conn.peer} beyond {self.max_connections}: its STOP only")
+        else:
+            self._on_event(f"connection from {conn.peer}")
+
+    def _overflowing(self):
+        return sum(1 for c in self._connections if c.overflow)
+
+    def _overflow_line(self, conn, raw):
+        """A connection beyond the cap sent ``raw``: carry out a STOP, refuse anything else; then close it."""
+        if raw is not None and raw.strip() == b"STOP":
+            for reply in self.core.replies(conn.session, raw):
+                conn.outbox += reply.encode("ascii") + b"\n"
+            try:
+                conn.sock.send(conn.outbox)
+            except OSError:
+                pass
+            self._close(conn, "STOP carried out beyond the connection cap")
+        else:
+            self._refuse(conn, "too many connections")
 
     def _catch_up(self):
         """Read every connection now (a burst of short connections may have closed unread, holding places)."""
@@ -327,6 +361,8 @@ class ControllerSim:
         if self._stalled:
             return
         now = time.monotonic()
+        for conn in [c for c in self._connections if c.overflow and now - c.opened_s > OVERFLOW_S]:
+            self._refuse(conn, "too many connections")
         for conn in [c for c in self._connections if not c.session.hello and now - c.opened_s > HELLO_TIMEOUT_S]:
             self._refuse(conn, f"no HELLO within {HELLO_TIMEOUT_S:g} s")
 
@@ -358,6 +394,9 @@ class ControllerSim:
                 raw = None
             elif len(raw) > MAX_LINE_BYTES:
                 raw = None
+            if conn.overflow:
+                self._overflow_line(conn, raw)
+                return True
             if raw is not None and raw.startswith(b"HELLO") and self.core.owner not in (None, conn.session):
                 self._reap_owner()
                 if conn not in self._connections or self._stalled:
@@ -443,55 +482,3 @@ class ControllerSim:
         conn.sock.close()
         if why:
             self._on_event(f"connection from {conn.peer} closed ({why})")
-
-
-def run_controller_sim(listen=f"127.0.0.1:{DEFAULT_PORT}", capacity=5000, watchdog_ms=500, faults=(), lag_s=0.02,
-                       *, log=None, stop_event=None, on_stop=None, max_connections=MAX_CONNECTIONS,
-                       allow_remote=False, token=None, **core_options):
-    """Return the exit status of serving a :class:`ControllerSim` until SIGINT or SIGTERM (0) or a bind failure (1).
-
-    ``listen`` is ``HOST:PORT``; ``faults`` are :class:`Fault` or their spellings (ConfigError for a
-    bad one, and for a non-loopback ``listen`` without ``allow_remote`` and a ``token``). Every event
-    is one line to ``log`` (default: stderr). Signal handlers are installed only when called from the
-    main thread; ``stop_event`` also ends the serving. ``on_stop(report)`` receives, after serving, a
-    JSON-able dict: the controller's name, address, capacity, watchdog, lag, faults, connection cap,
-    ``allow_remote``, ``token`` (``set`` or ``none``, never the token) and its last status (state,
-    time, level, actual lengths, fault).
-    """
-    log = log or (lambda text: print(text, file=sys.stderr, flush=True))
-    host, port = parse_address(listen)
-    faults = [parse_fault(f) if isinstance(f, str) else f for f in faults]
-    try:
-        sim = ControllerSim(host, port, capacity=capacity, watchdog_ms=watchdog_ms, faults=faults, lag_s=lag_s,
-                            on_event=log, max_connections=max_connections, allow_remote=allow_remote, token=token,
-                            **core_options)
-    except OSError as exc:
-        reason = "address already in use" if exc.errno == errno.EADDRINUSE else (exc.strerror or str(exc))
-        log(f"controller-sim: cannot listen on {listen}: {reason}")
-        return 1
-    stop = stop_event or threading.Event()
-    previous = {}
-    if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            previous[signum] = signal.signal(signum, lambda signum, frame: stop.set())
-    try:
-        log(f"controller-sim {sim.core.name} listening on {format_address(*sim.address)} "
-            f"(capacity {capacity}, watchdog {watchdog_ms} ms, lag {lag_s:g} s"
-            + "".join(f", fault {f.kind}={f.count}" for f in faults)
-            + f", up to {max_connections} connections" + (", token required" if token is not None else "") + ")")
-        sim.serve_forever(stop)
-        status = sim.status()
-        log(f"controller-sim: stopped ({status.state}, fault {status.fault or 0})")
-        if on_stop is not None:
-            on_stop({"name": sim.core.name, "listen": format_address(*sim.address), "capacity": capacity,
-                     "watchdog_ms": watchdog_ms, "lag_s": lag_s, "faults": [f"{f.kind}={f.count}" for f in faults],
-                     "max_connections": max_connections, "allow_remote": allow_remote,
-                     "token": "none" if token is None else "set",
-                     "last_status": {"state": status.state, "time_ns": status.time_ns, "level": status.level,
-                                     "length_mm": [float(v) for v in status.length_mm],
-                                     "fault": status.fault or "0"}})
-        return 0
-    finally:
-        sim.close()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
