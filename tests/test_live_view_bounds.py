@@ -104,6 +104,29 @@ def test_the_viewer_past_the_cap_gets_503_and_the_others_go_on(view, notes):
         handshake(c)
 
 
+def test_a_viewer_that_never_subscribes_gives_its_place_to_a_new_one(view, monkeypatch):
+    """Viewers that connect and never subscribe held every place: a new viewer got 503 for as long as they
+    stayed. Past IDLE_VIEWER_S such a viewer is closed (1013, try again) to make room; one that subscribed
+    keeps its place."""
+    import time
+
+    from tracker.live.view import connections
+
+    monkeypatch.setattr(connections, "IDLE_VIEWER_S", 0.2)
+    with open_client(view) as watching, open_client(view) as idle:
+        subscribe(watching, handshake(watching)["/hexapod/legs"])
+        barrier(watching)
+        handshake(idle)
+        time.sleep(0.3)
+        with open_client(view) as newcomer:
+            handshake(newcomer)
+            code, reason = closed(idle)
+            assert code == 1013 and "subscribed to nothing" in reason
+            assert view.client_count == 2 and view.refused == {}
+            view.publish(view.legs, 7, b"{}")
+            assert frame(watching) == (1, 7)
+
+
 def test_idle_tcp_connections_past_the_handshake_slots_are_closed_at_once(view):
     host, port = view.address
     idle = [socket.create_connection((host, port), timeout=TIMEOUT) for _ in range(view.max_viewers + HANDSHAKE_SLOTS)]

@@ -26,6 +26,7 @@ from tracker.live.view.origins import shown
 from tracker.live.view.viewer import Viewer
 
 HANDSHAKE_SLOTS = 16  # TCP connections, beyond the viewers, that may be in their opening handshake
+IDLE_VIEWER_S = 10.0  # a viewer that has subscribed to nothing for this long gives its place to a new one
 CLOSE_GRACE_S = 1.0  # a connection being closed that has not taken its close frame by then is aborted
 CLOSE_POLICY, CLOSE_TRY_AGAIN = 1008, 1013  # RFC 6455 section 7.4.1; IANA WebSocket close codes
 
@@ -58,14 +59,30 @@ class Connections:
                                                                  f"allowed: {self.origins.describe()}\n")
         with self._lock:
             count = len(self._clients)
+            idle = None
             if count >= self.max_viewers:
-                self._refused["full"] += 1
+                idle = self._idle_viewer()
+                if idle is None:
+                    self._refused["full"] += 1
+                else:  # its place goes to the new viewer now; the close follows on the loop
+                    self._disconnect(idle, "idle", CLOSE_TRY_AGAIN, f"live view full: subscribed to nothing for "
+                                                                    f"{IDLE_VIEWER_S:g} s, its place given to a new "
+                                                                    "viewer")
+                    count -= 1
         if count >= self.max_viewers:
             self._notices("full", peer, f"live view: refused a viewer from {peer}: {count} viewers connected, "
                                         "the most it serves")
             return connection.respond(http.HTTPStatus.SERVICE_UNAVAILABLE,
                                       f"live view full: {count} viewers connected, at most {self.max_viewers}\n")
         return None
+
+    def _idle_viewer(self):
+        """Lock held: the oldest viewer that has never subscribed, connected at least :data:`IDLE_VIEWER_S`."""
+        import time
+
+        now = time.monotonic()
+        idle = [c for c in self._clients if not c.ever_subscribed and now - c.opened_s >= IDLE_VIEWER_S]
+        return min(idle, key=lambda c: c.opened_s, default=None)
 
     def _refuse_connection(self, connection):
         """On the loop: a TCP connection past the viewers and the handshake slots is closed at once."""
@@ -177,6 +194,7 @@ class Connections:
                     replies.append((wire.STATUS_ERROR, f"Subscription ID was already used: {subscription_id}; "
                                                        "ignoring subscription"))
                 elif client.open:
+                    client.ever_subscribed = True
                     client.subscriptions[subscription_id] = channel_id
                     client.by_channel[channel_id] = subscription_id
                     channel.subscribers[client] = subscription_id

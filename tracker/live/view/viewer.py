@@ -65,6 +65,8 @@ class Viewer:
         self.last_taken = time.monotonic() if now is None else now  # when the sender last took one
         self.last_drop_status = -DROP_STATUS_INTERVAL_S
         self.open = True
+        self.opened_s = time.monotonic() if now is None else now
+        self.ever_subscribed = False  # a viewer that never subscribes may give its place to one that does
 
     def push_control(self, text):
         """Queue a JSON message; ``False`` (nothing queued) if that would pass the bound."""
