@@ -412,3 +412,24 @@ def test_the_shipped_example_meets_every_limit_and_the_budget():
     g = config.geometry
     header = text.splitlines()[2]
     assert f"R_B {g.base_radius_m:.4f} m, R_p {g.platform_radius_m:.4f} m" in header
+
+
+def shipped_example_as_design_writes_it(path):
+    """The text ``tracker design`` writes for the design in ``path``: its header, then the configuration as used
+    (the design read back and written out: every table the settings have now, defaults included)."""
+    from tracker.cli.config import load_config
+
+    lines = path.read_text().splitlines(keepends=True)
+    used = next(i for i, line in enumerate(lines) if line.startswith("# tracker configuration as used: "))
+    body = load_config(path).to_toml().split("\n", 1)[1]  # its own "as used" line names the file read back
+    return "".join(lines[:used + 1]) + body
+
+
+def test_the_shipped_example_is_what_design_writes_today():
+    """A settings table added since the file was made (``[calibration]``, ``[acquisition]``, ``[plan] encoding``)
+    would be missing from it while ``tracker design`` writes it: benchmarks/bench_design.py's byte check fails.
+    Rerun the command in its first line (it writes the same design: bench_design.py checks it)."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "config" / "designed-example.toml"
+    assert path.read_text() == shipped_example_as_design_writes_it(path)
