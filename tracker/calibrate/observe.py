@@ -158,19 +158,20 @@ def slew_s(geometry, limits, position_m, rotation, share=0.9, samples=65):
     return max(by_speed, by_acceleration)
 
 
-def timed(geometry, limits, start_pose, position_m, rotation, start_ns, dwell_s, settle_s=1.0):
+def timed(geometry, limits, start_pose, position_m, rotation, start_ns, dwell_s, settle_s=1.0, slew=slew_s):
     """Return ``(hold start times (N,) UTC ns, slew durations (N,) s)`` of holds of ``dwell_s`` at poses ``(N, ...)``.
 
     From ``start_pose`` ``(position (3,), rotation (3, 3))`` at ``start_ns``: each hold after the quintic
-    slew from the previous one (:func:`slew_s`) and ``settle_s``.
+    slew from the previous one and ``settle_s``. ``slew(geometry, limits, position (2, 3), rotation (2, 3, 3))``
+    gives its duration in s: :func:`slew_s` (continuous), or the time a recording sampled at a rate needs
+    (:func:`tracker.record.schedule.grid_slew`).
     """
     n = len(position_m)
     times, slews = np.empty(n, dtype=np.int64), np.empty(n)
     now = int(start_ns)
     previous = (np.asarray(start_pose[0], dtype=float), np.asarray(start_pose[1], dtype=float))
     for k in range(n):
-        slews[k] = slew_s(geometry, limits, np.stack([previous[0], position_m[k]]),
-                          np.stack([previous[1], rotation[k]]))
+        slews[k] = slew(geometry, limits, np.stack([previous[0], position_m[k]]), np.stack([previous[1], rotation[k]]))
         now += int(round((slews[k] + settle_s) * 1e9))
         times[k] = now
         now += int(round(dwell_s * 1e9))
@@ -216,14 +217,14 @@ def star_filter(station, earth, catalogue, ephemeris=None, **limits):
 
 
 def plan_sightings(model, hexapod, station, earth, start_ns, count, dwell_s, sigma_rad, visible, catalogue,
-                   ephemeris=None, rounds=6):
+                   ephemeris=None, rounds=6, slew=slew_s):
     """Return ``(star (N,), time_ns (N,), lengths (N, 6), position, rotation, blocks)``: a night's sightings.
 
     ``visible(time_ns, among=None)`` -> catalogue indices usable then (:func:`star_filter`). From the
     stars usable and reachable halfway through the schedule, the greedy D-optimal ``count``
     (:func:`greedy_d_optimal` on the sightings' scaled Jacobian rows at the drawing), ordered for short slews
     (:func:`order_short_slews`); then timed: each held ``dwell_s`` after a quintic slew within the leg
-    limits (:func:`timed`), every star aimed at its own time. A star that has left the usable sky or the
+    limits (:func:`timed` with ``slew``), every star aimed at its own time. A star that has left the usable sky or the
     reach of the platform by its time is replaced (``rounds`` times at most).
     """
     from tracker.calibrate.predict import sighting_model
@@ -261,7 +262,7 @@ def plan_sightings(model, hexapod, station, earth, start_ns, count, dwell_s, sig
         stars = candidates[chosen]
         r_now, q_now = r[ok][chosen], q[ok][chosen]
         for _ in range(2):  # time the slews between the poses held, aim at those times, again with the new poses
-            times, _ = timed(hexapod.geometry, hexapod.limits, home_pose, r_now, q_now, start_ns, dwell_s)
+            times, _ = timed(hexapod.geometry, hexapod.limits, home_pose, r_now, q_now, start_ns, dwell_s, slew=slew)
             s_now = directions(stars, times)
             r_now, q_now, ok_now = aim(hexapod, station, s_now)
         held = leg_lengths_m(r_now, q_now, hexapod.geometry)

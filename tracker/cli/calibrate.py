@@ -80,8 +80,9 @@ def _add_plan(actions):
         "(--poses: reachable poses about home), chosen for the largest information (greedy D-optimal on the "
         "scaled identification Jacobian; the noise-amplification index is reported) and ordered for short "
         "slews. Writes the schedule as CSV (the legs to hold, the target, the time) and, with --out, as a "
-        "recording tracker track can execute (each pose held for --dwell-s, quintic slews within the leg "
-        "limits between them).")
+        "recording tracker track can execute (each pose held for --dwell-s, quintic slews between them timed "
+        "for --rate: the cubic the controller executes between the samples within 90 % of the leg limits), "
+        "re-checked as tracker track re-checks it before it is written.")
     add_common(plan, orientation=False)
     what = plan.add_mutually_exclusive_group(required=True)
     what.add_argument("--sightings", type=int, metavar="N", help="N star sightings")
@@ -90,7 +91,7 @@ def _add_plan(actions):
     plan.add_argument("--out", metavar="FILE.mcap", help="also write the schedule as a recording for tracker track")
     plan.add_argument("--dwell-s", type=float, default=10.0, help="time each pose is held (default 10)")
     plan.add_argument("--rate", metavar="HZ", type=float, default=10.0,
-                      help="samples per second of the recording (default 10)")
+                      help="samples per second of the recording; the slews are timed for it (default 10)")
     stars = plan.add_argument_group("sightings")
     stars.add_argument("--start", metavar="ISO8601|now", help="when the sightings start (default: now)")
     stars.add_argument("--sigma-arcsec", type=float, default=SIGHTING_SIGMA_ARCSEC,
@@ -262,6 +263,7 @@ def _plan_poses(args, config):
     from tracker.cli.common import now_utc, requested_start
     from tracker.files import write_output
     from tracker.hexapod.kinematics import leg_lengths_m
+    from tracker.record.schedule import grid_slew
     from tracker.timeutil import utc_ns
 
     for value, name in ((args.sigma_mm, "--sigma-mm"), (args.sigma_deg, "--sigma-deg"),
@@ -285,7 +287,8 @@ def _plan_poses(args, config):
     chosen = chosen[order_short_slews(legs[chosen], home)]
     start = requested_start(args) or now_utc()
     home_pose = (np.asarray(hexapod.geometry.home_position_m, dtype=float), np.eye(3))
-    time_ns, _ = timed(hexapod.geometry, hexapod.limits, home_pose, r[chosen], q[chosen], utc_ns(start), args.dwell_s)
+    time_ns, _ = timed(hexapod.geometry, hexapod.limits, home_pose, r[chosen], q[chosen], utc_ns(start), args.dwell_s,
+                       slew=grid_slew(args.rate))
     geometric = blocks[chosen].reshape(-1, blocks.shape[2])[:, :42]
     rows = PoseRows(args.csv, np.arange(len(chosen)) + 1, time_ns, legs[chosen], r[chosen], q[chosen],
                     sigma[0][chosen], sigma[1][chosen])
@@ -318,6 +321,7 @@ def _plan_sightings(args, config):
     from tracker.cli.common import now_utc, requested_start
     from tracker.files import write_output
     from tracker.hexapod.attitude import angles_from_direction
+    from tracker.record.schedule import grid_slew
     from tracker.sky.earth import earth_orientation, load_ephemeris
     from tracker.sky.stars import load_catalogue
     from tracker.timeutil import iso_ns, utc_ns
@@ -342,7 +346,7 @@ def _plan_sightings(args, config):
                           "mask): give a time in the night")
     stars, time_ns, legs, r, q, blocks = plan_sightings(model, hexapod, station, earth, first, args.sightings,
                                                         args.dwell_s, args.sigma_arcsec * ARCSEC, visible,
-                                                        catalogue, ephemeris)
+                                                        catalogue, ephemeris, slew=grid_slew(args.rate))
     alpha, beta = angles_from_direction(q[:, :, 2])
     lines = [f"# tracker calibrate plan --sightings {args.sightings}: star sightings of {config.described_source()} "
              f"at {station.name}",

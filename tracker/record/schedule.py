@@ -2,9 +2,12 @@
 
 The platform starts at home (the ``park`` phase), and for each scheduled pose slews to it along the straight
 path between the poses (:func:`tracker.calibrate.observe.geodesic`: the centre on the segment, the rotation on
-the shortest turn) with a rest-to-rest quintic whose duration keeps every leg within 90 % of its speed and
-acceleration limits (``approach``), waits and holds it for the dwell (``track``: the measurement), and after
-the last returns home the same way (``return``), sampled at ``rate_hz`` on a grid from the start.
+the shortest turn) with a rest-to-rest quintic (``approach``), waits and holds it for the dwell (``track``:
+the measurement), and after the last returns home the same way (``return``), sampled at ``rate_hz`` on a grid
+from the start. Each slew starts and ends on the grid and lasts so that the cubic Hermite through its samples,
+what the controller executes (:mod:`tracker.plan.recheck`), keeps every leg within 90 % of its speed and
+acceleration limits (:func:`slew_steps`): the quintic itself, between the samples, is not what moves the legs.
+The setpoints are re-checked as ``tracker track --replay`` re-checks them before anything is written.
 
 ``/hexapod/legs`` and ``/platform/angles`` have the layouts of a plan's (:mod:`tracker.record.channels`): the
 leg lengths are the inverse kinematics of the configured platform, their rates and accelerations by the chain
@@ -19,6 +22,7 @@ platform's axis (``Q = Q_tilt(alpha, beta) Rz(yaw)``), as ``tracker export --pos
 
 from dataclasses import dataclass
 import json
+import math
 
 import numpy as np
 
@@ -56,12 +60,86 @@ def _path_rate(geometry, ends_r, ends_q, s):
     return np.einsum("nij,nj->ni", jacobian(r, q, geometry), twist), r, q
 
 
+SHARE = 0.9  # of the speed and acceleration limits a slew may use: the rest is the re-check's and the controller's
+
+
+def _slew_samples(geometry, ends_r, ends_q, tau, duration_s):
+    """Return ``(position (M, 3), rotation (M, 3, 3), velocity (M, 6), acceleration (M, 6))`` of the quintic slew
+    of ``duration_s`` between two poses at ``tau`` ``(M,)`` in [0, 1]: ``l' s'`` and ``l'' s'^2 + l' s''``."""
+    from tracker.calibrate.observe import quintic
+
+    s, ds, dds = quintic(tau)
+    first, position, rotation = _path_rate(geometry, ends_r, ends_q, s)
+    h = 1e-4
+    second = (_path_rate(geometry, ends_r, ends_q, s + h)[0] - _path_rate(geometry, ends_r, ends_q, s - h)[0]) / (
+        2.0 * h)
+    velocity = first * (ds / duration_s)[:, None]
+    acceleration = second * (ds / duration_s)[:, None] ** 2 + first * (dds / duration_s**2)[:, None]
+    return position, rotation, velocity, acceleration
+
+
+def slew_steps(geometry, limits, ends_r, ends_q, step_ns, first_step=0, share=SHARE):
+    """Return how many steps of the sample grid (``round(j * step_ns)``, ns) the quintic slew between two poses
+    spans when it starts at grid point ``first_step``, so that the cubic Hermite through its samples (what
+    the controller executes and :mod:`tracker.plan.recheck` checks: the lengths and velocities written) keeps
+    every leg within ``share`` of its speed and acceleration limits.
+
+    From the continuous bound (:func:`tracker.calibrate.observe.slew_s`), lengthened while the cubic's
+    extremes (:func:`tracker.plan.recheck.segment_extremes`) exceed it: a coarse grid cuts the quintic's
+    corners, so the slower the rate the longer the slew (at 10 Hz a short slew of the shipped platform needs
+    a few tenths of a second more than the continuous bound).
+    """
+    from tracker.calibrate.observe import slew_s
+    from tracker.exceptions import ConfigError
+    from tracker.hexapod.kinematics import leg_lengths_m
+    from tracker.plan.recheck import segment_extremes
+
+    ends_r, ends_q = np.asarray(ends_r, dtype=float), np.asarray(ends_q, dtype=float)
+    v_max, a_max = share * limits.speed_max_m_s, share * limits.acceleration_max_m_s2
+    steps = max(1, math.ceil(slew_s(geometry, limits, ends_r, ends_q, share) * 1e9 / step_ns - 1e-9))
+    for _ in range(64):
+        grid = np.rint((first_step + np.arange(steps + 1)) * step_ns).astype(np.int64)
+        offset = grid - grid[0]
+        r, q, v, _ = _slew_samples(geometry, ends_r, ends_q, offset / offset[-1], offset[-1] / 1e9)
+        legs = leg_lengths_m(r, q, geometry)
+        x = segment_extremes(legs[:-1], legs[1:], v[:-1], v[1:], (np.diff(offset) / 1e9)[:, None])
+        over = max(float(x["speed"].max()) / v_max, math.sqrt(float(x["acceleration"].max()) / a_max))
+        if over <= 1.0:
+            return steps
+        steps = max(steps + 1, math.ceil(steps * over))  # speed ~ 1/T, acceleration ~ 1/T^2
+    raise ConfigError(f"a slew of the schedule does not come within the leg limits in {steps} steps of "
+                      f"{step_ns / 1e9:g} s")
+
+
+def grid_slew(rate_hz):
+    """Return ``slew(geometry, limits, position_m (2, 3), rotation (2, 3, 3)) -> s``: the time to allow for a
+    slew sampled at ``rate_hz`` (:func:`slew_steps`, plus one step for its start to fall on the grid), for
+    :func:`tracker.calibrate.observe.timed` to time the holds with."""
+    step_ns = 1e9 / rate_hz
+
+    def slew(geometry, limits, position_m, rotation):
+        return (slew_steps(geometry, limits, position_m, rotation, step_ns) + 1) * step_ns / 1e9
+
+    return slew
+
+
+def _first_step_at(begin_ns, time_ns, step_ns):
+    """The first grid point ``j`` (``begin_ns + round(j * step_ns)``) at or after ``time_ns``."""
+    j = max(0, math.ceil((time_ns - begin_ns) / step_ns - 1e-9))
+    while j > 0 and round((j - 1) * step_ns) >= time_ns - begin_ns:
+        j -= 1
+    while round(j * step_ns) < time_ns - begin_ns:
+        j += 1
+    return j
+
+
 def schedule_motion(schedule, geometry, limits, rate_hz):
     """Return ``{time_ns, position_m, rotation, length_m, velocity_m_s, acceleration_m_s2, phase}`` ``(M, ...)``.
 
-    Raises :class:`~tracker.exceptions.ConfigError` when a slew does not fit between two holds.
+    Every slew starts and ends on the sample grid and spans the steps :func:`slew_steps` gives, so that the
+    cubic between the samples holds the limits at any rate. Raises :class:`~tracker.exceptions.ConfigError`
+    when a slew does not fit between two holds (a schedule timed for another rate).
     """
-    from tracker.calibrate.observe import quintic, slew_s
     from tracker.exceptions import ConfigError
     from tracker.hexapod.kinematics import leg_lengths_m
     from tracker.plan.motion import PHASES, Phase
@@ -70,42 +148,41 @@ def schedule_motion(schedule, geometry, limits, rate_hz):
     poses = [home] + list(zip(schedule.position_m, schedule.rotation)) + [home]
     n = len(schedule.time_ns)
     dwell_ns = int(round(schedule.dwell_s * 1e9))
-    slews = []  # (start_ns, duration_s, index of the pose it leaves)
-    for k in range(n + 1):
-        ends_r, ends_q = np.stack([poses[k][0], poses[k + 1][0]]), np.stack([poses[k][1], poses[k + 1][1]])
-        duration = slew_s(geometry, limits, ends_r, ends_q)
-        if k == 0:
-            start = int(schedule.time_ns[0]) - int(round((duration + 1.0) * 1e9))
-        else:
-            start = int(schedule.time_ns[k - 1]) + dwell_ns
-            if k < n and start + duration * 1e9 > int(schedule.time_ns[k]):
-                raise ConfigError(f"the slew to pose {k + 1} of the schedule takes {duration:.2f} s, more than the "
-                                  f"{(int(schedule.time_ns[k]) - start) / 1e9:.2f} s between the holds")
-        slews.append((start, duration, k))
-    begin = slews[0][0] - 1_000_000_000  # parked a second first, and after the return
-    end = slews[-1][0] + int(round(slews[-1][1] * 1e9)) + 1_000_000_000
     step_ns = 1e9 / rate_hz
-    time_ns = begin + np.rint(np.arange(int((end - begin) / step_ns) + 1) * step_ns).astype(np.int64)
-    m = len(time_ns)
-    position = np.broadcast_to(home[0], (m, 3)).copy()
-    rotation = np.broadcast_to(home[1], (m, 3, 3)).copy()
-    velocity, acceleration = np.zeros((m, 6)), np.zeros((m, 6))
-    phase = np.full(m, PHASES.index(Phase.PARK), dtype=np.int8)
-    for start, duration, k in slews:
-        reached = time_ns >= start + duration * 1e9
-        target = poses[k + 1]
-        position[reached], rotation[reached] = target  # where the slew ends, until the next one
+
+    def ends(k):
+        return np.stack([poses[k][0], poses[k + 1][0]]), np.stack([poses[k][1], poses[k + 1][1]])
+
+    parked = math.ceil(1e9 / step_ns - 1e-9)  # parked a second first, and after the return
+    steps = slew_steps(geometry, limits, *ends(0), step_ns, parked)
+    begin = int(schedule.time_ns[0]) - 1_000_000_000 - round((parked + steps) * step_ns)  # a second to settle
+    slews = [(parked, steps, 0)]  # (first grid point, steps, index of the pose it leaves)
+    for k in range(1, n + 1):
+        leave_ns = int(schedule.time_ns[k - 1]) + dwell_ns
+        first = _first_step_at(begin, leave_ns, step_ns)
+        steps = slew_steps(geometry, limits, *ends(k), step_ns, first)
+        arrive_ns = begin + round((first + steps) * step_ns)
+        if k < n and arrive_ns > int(schedule.time_ns[k]):
+            raise ConfigError(
+                f"the slew to pose {k + 1} of the schedule takes {(arrive_ns - leave_ns) / 1e9:.2f} s "
+                f"at {rate_hz:g} Hz, more than the {(int(schedule.time_ns[k]) - leave_ns) / 1e9:.2f} s between the "
+                "holds: plan the schedule at the rate of its recording")
+        slews.append((first, steps, k))
+    count = slews[-1][0] + slews[-1][1] + parked + 1
+    time_ns = begin + np.rint(np.arange(count) * step_ns).astype(np.int64)
+    index = np.arange(count)
+    position = np.broadcast_to(home[0], (count, 3)).copy()
+    rotation = np.broadcast_to(home[1], (count, 3, 3)).copy()
+    velocity, acceleration = np.zeros((count, 6)), np.zeros((count, 6))
+    phase = np.full(count, PHASES.index(Phase.PARK), dtype=np.int8)
+    for first, steps, k in slews:
+        reached = index >= first + steps
+        position[reached], rotation[reached] = poses[k + 1]  # where the slew ends, until the next one
         phase[reached] = PHASES.index(Phase.TRACK if k < n else Phase.PARK)
-        inside = (time_ns >= start) & ~reached
-        tau = (time_ns[inside] - start) / 1e9 / duration
-        s, ds, dds = quintic(tau)
-        ends_r, ends_q = np.stack([poses[k][0], target[0]]), np.stack([poses[k][1], target[1]])
-        first, position[inside], rotation[inside] = _path_rate(geometry, ends_r, ends_q, s)
-        h = 1e-4
-        second = (_path_rate(geometry, ends_r, ends_q, s + h)[0] - _path_rate(geometry, ends_r, ends_q, s - h)[0]) / (
-            2.0 * h)
-        velocity[inside] = first * (ds / duration)[:, None]
-        acceleration[inside] = second * (ds / duration)[:, None] ** 2 + first * (dds / duration**2)[:, None]
+        inside = (index >= first) & ~reached
+        start, span = int(time_ns[first]), int(time_ns[first + steps] - time_ns[first])
+        position[inside], rotation[inside], velocity[inside], acceleration[inside] = _slew_samples(
+            geometry, *ends(k), (time_ns[inside] - start) / span, span / 1e9)
         phase[inside] = PHASES.index(Phase.APPROACH if k < n else Phase.RETURN)
         velocity[reached], acceleration[reached] = 0.0, 0.0
     return {"time_ns": time_ns, "position_m": position, "rotation": rotation,
@@ -162,14 +239,20 @@ def _columns(motion, hexapod):
 def write_schedule(path, schedule, hexapod, config, rate_hz, inputs=()):
     """Write the schedule's recording (see the module docstring) to ``path``; return what it holds.
 
-    ``{"messages", "samples", "samples_outside_limits", "duration_s"}``.
+    ``{"messages", "samples", "samples_outside_limits", "duration_s"}``. The setpoints are re-checked first as
+    ``tracker track --replay`` re-checks them (:func:`tracker.plan.recheck.recheck_setpoints`, the tilt and
+    pointing limits where held): raises :class:`~tracker.exceptions.ConfigError` and writes nothing when it
+    would refuse any.
     """
     import dataclasses
 
     from mcap.writer import CompressionType, Writer
 
+    from tracker.exceptions import ConfigError
     from tracker.hexapod.limits import within_limits
     from tracker.linalg import quaternion_from_matrix
+    from tracker.plan.motion import PHASES, Phase
+    from tracker.plan.recheck import recheck_setpoints
     from tracker.record.channels import (
         ANGLES,
         ANGLES_DOC,
@@ -183,6 +266,11 @@ def write_schedule(path, schedule, hexapod, config, rate_hz, inputs=()):
     from tracker.record.jsonlayout import Layout
 
     motion = schedule_motion(schedule, hexapod.geometry, hexapod.limits, rate_hz)
+    check = recheck_setpoints(motion["time_ns"], motion["length_m"], motion["velocity_m_s"], hexapod,
+                              beam_on=motion["phase"] == PHASES.index(Phase.TRACK))
+    if check.count:
+        raise ConfigError(f"{path}: not written: the re-check before motion refuses {check.count} of "
+                          f"{len(check.time_ns)} setpoints of the schedule (the first: {check.first})")
     c = _columns(motion, hexapod)
     t = motion["time_ns"]
     t0 = int(t[0])
@@ -227,9 +315,13 @@ def write_schedule(path, schedule, hexapod, config, rate_hz, inputs=()):
         # what tracker track --replay checks: the trajectory's digest, and the platform it was made for
         writer.add_metadata("tracker", {"tool": f"tracker {__version__}", DIGEST_KEY: trajectory_digest(
             t, length * 1e3, motion["velocity_m_s"] * 1e3), DEFINITION_KEY: DEFINITION})
+        # the record a plan carries (tracker.record.writer): what tracker export re-checks against
         writer.add_metadata("inputs", {name: json.dumps(dataclasses.asdict(value), sort_keys=True, default=str)
-                                       for name, value in (("platform", hexapod.geometry), ("limits", hexapod.limits))}
-                            | {"config_source": config.described_source()})
+                                       for name, value in (("station", config.station), ("platform", hexapod.geometry),
+                                                           ("error_budget", hexapod.budget),
+                                                           ("limits", hexapod.limits))}
+                            | {"actuator_tolerance_mm": f"{hexapod.actuator_tolerance_m * 1e3:g}",
+                               "config_source": config.described_source()})
         writer.add_attachment(t0, t0, "config.toml", "application/toml", config.to_toml().encode())
         for k in range(len(t)):
             writer.add_message(ids[0], int(t[k]), legs[k], int(t[k]))
