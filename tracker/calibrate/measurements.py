@@ -15,8 +15,11 @@ Two kinds, told apart by their columns (issue 15 item 3):
   ``pm_ra_mas_yr, pm_dec_mas_yr, parallax_mas, radial_velocity_km_s``); with neither, a satellite, whose
   direction comes from the element set or OEM given to the command.
 
-Columns ``t_s``, ``phase`` and ``name`` may be present and are not used. Parsing is pure (text in, arrays
-out); the commands read and write the files.
+Columns ``t_s``, ``phase`` and ``name`` may be present and are not used. A sightings file (a schedule of
+``tracker calibrate plan``, the measurements of ``tracker calibrate simulate``) says where it was made in a
+comment, ``# station: NAME; latitude_deg LAT; longitude_deg LON; height_m H`` (:func:`station_line`,
+:func:`recorded_station`): sightings are directions in that station's frame. Parsing is pure (text in,
+arrays out); the commands read and write the files.
 """
 
 import csv
@@ -189,6 +192,51 @@ def _times(source, rows, strings):
             raise MeasurementError(f"{source}:{line}: utc: not an ISO 8601 time (e.g. 2026-12-14T01:30:00Z): "
                                    f"{raw!r}") from None
     return out
+
+
+STATION_PREFIX = "station:"
+STATION_KEYS = ("latitude_deg", "longitude_deg", "height_m")
+
+
+def station_line(station):
+    """Return the comment (without ``#``) that says at which station sightings are made: its name, latitude and
+    longitude (deg, 7 decimals: 1 cm) and height (m, 2 decimals), read back by :func:`recorded_station`."""
+    name = " ".join(str(station.name).replace(";", " ").split())
+    return (f"{STATION_PREFIX} {name}; latitude_deg {station.latitude_deg:.7f}; longitude_deg "
+            f"{station.longitude_deg:.7f}; height_m {station.height_m:.2f}")
+
+
+def recorded_station(text, source):
+    """Return ``{"name", "latitude_deg", "longitude_deg", "height_m", "line"}`` of the first ``# station:`` comment
+    of a measurements or schedule CSV ``text`` (:func:`station_line`), or None without one; a malformed one
+    is a :class:`~tracker.exceptions.MeasurementError` naming ``source`` and the line."""
+    for number, line in enumerate(io.StringIO(text), start=1):
+        stripped = line.strip()
+        if not stripped.startswith("#"):
+            continue
+        body = stripped[1:].strip()
+        if not body.startswith(STATION_PREFIX):
+            continue
+        name, *fields = (part.strip() for part in body[len(STATION_PREFIX):].split(";"))
+        found = {"name": name, "line": number}
+        for field in fields:
+            key, _, value = field.partition(" ")
+            try:
+                number_value = float(value)
+            except ValueError:
+                number_value = math.nan
+            if key in STATION_KEYS and math.isfinite(number_value):
+                found[key] = number_value
+        if not (-90.0 <= found.get("latitude_deg", 0.0) <= 90.0 and -180.0 <= found.get("longitude_deg", 0.0) <= 360.0):
+            raise MeasurementError(f"{source}:{number}: the station comment's latitude_deg must be within [-90, 90] "
+                                   "and its longitude_deg within [-180, 360]")
+        missing = [key for key in STATION_KEYS if key not in found]
+        if missing:
+            raise MeasurementError(f"{source}:{number}: the station comment lacks {', '.join(missing)} (or gives "
+                                   f"no number): expected '# {STATION_PREFIX} NAME; latitude_deg LAT; "
+                                   "longitude_deg LON; height_m H'")
+        return found
+    return None
 
 
 def parse_measurements(text, source):

@@ -16,6 +16,10 @@ POSE_SIGMA_MM = 0.02
 POSE_SIGMA_DEG = math.degrees(20e-6)  # 20 urad
 SIGHTING_SIGMA_ARCSEC = 2.0
 ARCSEC = math.pi / 180.0 / 3600.0
+#: sightings made at a station whose frame is turned this much from the configuration's are another station's
+#: (~11 km on the ground): refused; nearer, the fit takes the turn into the mount's alignment, with a warning
+STATION_TURN_MAX_DEG = 0.1
+STATION_SAME_M = 1.0  # closer than this (the station comment keeps 1 cm): the same station, nothing said
 
 
 def add_parser(verbs):
@@ -137,14 +141,61 @@ def _add_simulate(actions):
 # --- shared --------------------------------------------------------------------------------------------------
 
 
-def read_rows(path, schedule=False):
-    """The measurement (or schedule) rows of a CSV file."""
-    from tracker.calibrate.measurements import parse_measurements, parse_schedule
+def read_rows(path, schedule=False, station=None):
+    """The measurement (or schedule) rows of a CSV file; with ``station`` (the configuration's), sightings made
+    at another station (their ``# station:`` comment) are refused, and a nearby one is warned of
+    (:func:`station_mismatch`)."""
+    from tracker.calibrate.measurements import SightingRows, parse_measurements, parse_schedule, recorded_station
+    from tracker.cli.common import warn
     from tracker.exceptions import MeasurementError
     from tracker.files import read_text
 
     text = read_text(path, MeasurementError, "measurements")
-    return (parse_schedule if schedule else parse_measurements)(text, str(path))
+    rows = (parse_schedule if schedule else parse_measurements)(text, str(path))
+    if station is not None and isinstance(rows, SightingRows):
+        recorded = recorded_station(text, str(path))
+        if recorded is not None:
+            line = station_mismatch(recorded, station, str(path))
+            if line:
+                warn([line])
+    return rows
+
+
+def station_mismatch(recorded, station, source):
+    """Return None when ``recorded`` (:func:`~tracker.calibrate.measurements.recorded_station`) is the
+    configuration's ``station`` (within :data:`STATION_SAME_M`), a warning line when it is near; raise
+    :class:`~tracker.exceptions.MeasurementError` when its frame is turned more than
+    :data:`STATION_TURN_MAX_DEG` from the station's (another station)."""
+    import numpy as np
+
+    from tracker.exceptions import MeasurementError
+    from tracker.sky.station import itrs_from_geodetic_m
+
+    ours = (station.latitude_deg, station.longitude_deg, station.height_m)
+    theirs = tuple(recorded[key] for key in ("latitude_deg", "longitude_deg", "height_m"))
+    distance_m = float(np.linalg.norm(itrs_from_geodetic_m(*theirs) - itrs_from_geodetic_m(*ours)))
+    if distance_m < STATION_SAME_M:
+        return None
+    turn = _enu_from_itrs(*theirs[:2]) @ _enu_from_itrs(*ours[:2]).T
+    turn_deg = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(turn) - 1.0) / 2.0))))
+    where = (f"{source}:{recorded['line']}: sighted at {recorded['name'] or 'a station'} ({theirs[0]:.4f}, "
+             f"{theirs[1]:.4f} deg, {theirs[2]:.0f} m), the configuration's station is {station.name} ({ours[0]:.4f}, "
+             f"{ours[1]:.4f} deg, {ours[2]:.0f} m), "
+             + (f"{distance_m / 1e3:,.0f} km away" if distance_m >= 1e4 else f"{distance_m:,.0f} m away"))
+    if turn_deg > STATION_TURN_MAX_DEG:
+        raise MeasurementError(f"{where}: its sky is turned {turn_deg:.2f} deg from the station's: give the "
+                               "--config of the station the sightings were made at")
+    return (f"{where}: the fit takes the {turn_deg * 3600:.1f} arcsec turn of its sky into the mount's alignment, "
+            "valid at the configuration's station only")
+
+
+def _enu_from_itrs(latitude_deg, longitude_deg):
+    """The rotation from ITRS to the ENU axes at a place (as :meth:`tracker.sky.station.Station.enu_from_itrs`)."""
+    import numpy as np
+
+    lat, lon = math.radians(latitude_deg), math.radians(longitude_deg)
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
 
 
 def positive(value, name):
@@ -317,6 +368,7 @@ def _plan_poses(args, config):
 def _plan_sightings(args, config):
     import numpy as np
 
+    from tracker.calibrate.measurements import station_line
     from tracker.calibrate.observe import noise_amplification, plan_sightings, star_filter
     from tracker.cli.common import now_utc, requested_start
     from tracker.files import write_output
@@ -352,6 +404,7 @@ def _plan_sightings(args, config):
              f"at {station.name}",
              f"# hold each pose {args.dwell_s:g} s from utc, the star (HR number; name for reading) near the "
              "boresight; alpha, beta of the platform (base frame)",
+             f"# {station_line(station)}",
              "utc,t_s,l1_mm,l2_mm,l3_mm,l4_mm,l5_mm,l6_mm,star,name,alpha_deg,beta_deg"]
     for k in range(len(stars)):
         name = catalogue.name[stars[k]].replace(",", " ")
@@ -384,7 +437,7 @@ def _plan_sightings(args, config):
 def run_simulate(args, out):
     import numpy as np
 
-    from tracker.calibrate.measurements import PoseRows, format_poses, format_sightings
+    from tracker.calibrate.measurements import PoseRows, format_poses, format_sightings, station_line
     from tracker.calibrate.simulate import (
         configured_truth,
         drawn_truth,
@@ -403,7 +456,7 @@ def run_simulate(args, out):
     check_output(args.out, inputs=inputs)
     if args.truth_out:
         check_output(args.truth_out, inputs=inputs + [args.out])
-    schedule = read_rows(args.schedule, schedule=True)
+    schedule = read_rows(args.schedule, schedule=True, station=config.station)
     model = platform_model(config)
     rng = np.random.default_rng(args.seed)
     if args.truth_config:
@@ -433,7 +486,8 @@ def run_simulate(args, out):
         measured = sighting_rows(schedule, offsets, np.full(len(schedule), args.sigma_arcsec * ARCSEC), args.out)
         comments = [f"tracker calibrate simulate: {measured.kind} of a true platform {truth_source}",
                     f"schedule {args.schedule}; camera noise 1 sigma {args.sigma_arcsec:g} arcsec"
-                    + ("" if what == "stars" else f", and the orbit term of {what}")]
+                    + ("" if what == "stars" else f", and the orbit term of {what}"),
+                    station_line(config.station)]
         text = format_sightings(measured, comments)
     write_output(args.out, text, inputs=inputs)
     if args.truth_out:

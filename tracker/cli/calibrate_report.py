@@ -48,6 +48,7 @@ def run_fit(args, out):
     from tracker.calibrate.assess import percentile_95, predicted_cone_error
     from tracker.calibrate.fit import fit
     from tracker.cli.render import dumps
+    from tracker.exceptions import SettingError
     from tracker.files import check_output, write_output
     from tracker.hexapod.calibration import UNIT_NAMES, UNIT_SCALE, Posterior
     from tracker.timeutil import iso_utc
@@ -58,9 +59,12 @@ def run_fit(args, out):
     check_output(args.out, inputs=inputs)
     if args.plot:
         check_output(args.plot, inputs=inputs + [args.out])
-    rows = read_rows(args.measurements)
+    rows = read_rows(args.measurements, station=config.station)
     model, problem, note = problem_of(config, rows, args)
-    result = fit(problem, model, robust=args.robust, outlier_sigma=args.outlier_sigma)
+    try:
+        result = fit(problem, model, robust=args.robust, outlier_sigma=args.outlier_sigma)
+    except SettingError as exc:
+        raise _diverged(args.measurements, exc) from None
     used = np.flatnonzero(result.used)
     before = _summary(problem, result.residual_before)
     after = _summary(problem, result.residual_after[used], used)
@@ -72,7 +76,10 @@ def run_fit(args, out):
                           residual_rms=after["rms_sigma"], residual_rms_text=text, parameters=UNIT_NAMES,
                           covariance=tuple(map(tuple, (result.covariance * UNIT_SCALE**2).tolist())))
     calibration = replace(config.hexapod.calibration, posterior=posterior)
-    calibrated = with_parameters(config, model, result.theta, calibration, source="tracker calibrate fit")
+    try:
+        calibrated = with_parameters(config, model, result.theta, calibration, source="tracker calibrate fit")
+    except SettingError as exc:
+        raise _diverged(args.measurements, exc) from None
     k = calibration.budget_sigma
     prior_error = predicted_cone_error(model.state(model.nominal_vector), model.prior, config.hexapod, k)
     posterior_error = predicted_cone_error(model.state(result.theta), result.covariance, calibrated.hexapod, k)
@@ -126,6 +133,15 @@ def run_fit(args, out):
     return 0
 
 
+def _diverged(path, error):
+    """The error of a fit that left the settings' ranges: a platform no configuration holds, most likely because
+    the measurements are of another station (its sky turned) or another platform."""
+    from tracker.exceptions import MeasurementError
+
+    return MeasurementError(f"{path}: the fit diverged: measurements of another station or platform? (the fitted "
+                            f"{error})")
+
+
 def residual_line(label, s):
     physical = ", ".join(f"{name[4:]} {value:.4g}" for name, value in s.items()
                          if name.startswith("rms_") and name != "rms_sigma")
@@ -169,7 +185,7 @@ def run_check(args, out):
 
     config = load(args)
     path = args.sightings or args.poses
-    rows = read_rows(path)
+    rows = read_rows(path, station=config.station)
     model, problem, note = problem_of(config, rows, args)
     residual, _ = problem.residuals(model.nominal_vector)
     summary = _summary(problem, residual)
