@@ -50,11 +50,13 @@ class PlatformModel:
 
     @classmethod
     def of(cls, hexapod, station):
-        """The model of a configured :class:`~tracker.hexapod.platform.Hexapod` at a station (its mount)."""
+        """The model of a configured :class:`~tracker.hexapod.platform.Hexapod` at a station (its mount): the
+        drawing is its geometry, boresight, mount and ``[calibration]`` ``camera_roll_angle_deg``."""
         g = hexapod.geometry
         vector = np.zeros(len(PARAMETERS))
         vector[:N_GEOMETRIC] = geometry_vector(g)
         vector[BORESIGHT_SLICE] = g.boresight_rad or (0.0, 0.0)
+        vector[ROLL_INDEX] = hexapod.calibration.camera_roll_angle_rad  # a calibrated configuration's roll
         prior = prior_covariance(g, hexapod.budget, hexapod.calibration)
         return cls(nominal_vector=vector, prior=prior, scale=np.linalg.cholesky(prior), like=g,
                    enu_from_base_nominal=station.base_from_enu().T)

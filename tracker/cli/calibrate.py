@@ -247,7 +247,9 @@ def problem_of(config, rows, args):
 
 
 def with_parameters(config, model, theta, calibration=None, source="tracker calibrate"):
-    """The configuration with the platform of parameters ``theta``: explicit geometry, mount, boresight."""
+    """The configuration with the platform of parameters ``theta``: explicit geometry, mount, boresight, and the
+    camera's roll (``[calibration]`` ``camera_roll_angle_deg``; ``calibration``: the ``[calibration]`` to
+    write it in, default the configuration's)."""
     from dataclasses import replace
 
     from tracker.calibrate.model import mount_angles_deg
@@ -255,10 +257,8 @@ def with_parameters(config, model, theta, calibration=None, source="tracker cali
     state = model.state(theta)
     yaw, tilt, azimuth = mount_angles_deg(state.enu_from_base)
     station = replace(config.station, mount_yaw_deg=yaw, mount_tilt_deg=tilt, mount_tilt_azimuth_deg=azimuth)
-    changes = {"geometry": state.geometry, "station": station}
-    if calibration is not None:
-        changes["calibration"] = calibration
-    return config.overridden(source, **changes)
+    calibration = replace(calibration or config.calibration, camera_roll_angle_rad=state.roll_rad)
+    return config.overridden(source, geometry=state.geometry, station=station, calibration=calibration)
 
 
 # --- plan ----------------------------------------------------------------------------------------------------
@@ -461,7 +461,8 @@ def run_simulate(args, out):
     rng = np.random.default_rng(args.seed)
     if args.truth_config:
         truth_config = load_config(args.truth_config)
-        truth = configured_truth(model, truth_config.geometry, truth_config.station.base_from_enu().T)
+        truth = configured_truth(model, truth_config.geometry, truth_config.station.base_from_enu().T,
+                                 truth_config.calibration.camera_roll_angle_rad)
         truth_source = str(args.truth_config)
     else:
         truth = drawn_truth(model, config.hexapod, rng)

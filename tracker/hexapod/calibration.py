@@ -9,7 +9,8 @@ prior standard deviation of ``tolerance / sqrt(3)``:
   ``base_radius_mm`` / ``platform_radius_mm``) along the joint's radius and its angle error
   (``base_joint_angle_mrad`` / ``platform_joint_angle_mrad``, per leg) along its tangent;
 - each leg offset ``leg_offset_mm``; each of the mount's rotations ``mount_deg``; each boresight angle
-  ``boresight_deg``; the camera roll ``camera_roll_deg``.
+  ``boresight_deg``; the camera roll ``camera_roll_deg`` (about ``camera_roll_angle_deg``, the roll itself:
+  0 for the drawing, the identified one in a calibrated configuration).
 
 ``tracker calibrate fit`` writes ``[calibration.posterior]``: the covariance of the identified parameters
 (in the units of their names, mm and mrad) and where it came from. With it, the pointing budget's
@@ -105,6 +106,11 @@ class CalibrationSettings:
                                    doc="each of the boresight's two angles in the platform frame")
     camera_roll_rad: float = setting(1.0 * DEG, key="camera_roll_deg", scale=DEG, low=0.0, open_low=True, high=180.0,
                                      doc="the star camera's roll about the boresight")
+    # not a tolerance: the roll itself, the prior's centre (the camera's x axis turned from the platform's
+    # about the boresight); a fit identifies it (sightings), so the calibrated configuration must carry it
+    camera_roll_angle_rad: float = setting(0.0, key="camera_roll_angle_deg", scale=DEG, low=-180.0, high=180.0,
+                                           doc="the star camera's roll about the boresight itself (0: the drawing; "
+                                               "tracker calibrate fit writes the one it identified)")
     budget_sigma: float = setting(3.0, low=0.0, open_low=True, high=10.0,
                                   doc="k: the budget's hexapod_geometry term is the k-sigma error of the posterior")
     posterior: Posterior = setting(None, kind=Posterior, optional=True, doc="written by tracker calibrate fit")
