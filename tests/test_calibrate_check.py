@@ -46,3 +46,34 @@ def test_the_calibrated_configuration_reproduces_the_fits_residuals(fitted, caps
     assert checked["rms_sigma"] == pytest.approx(posterior.residual_rms, rel=1e-6)
     if kind == "sightings":  # the fitted camera roll is the configuration's (before: not written, 0.5 % off)
         assert load_config(calibrated).calibration.camera_roll_angle_rad != 0.0
+
+
+def test_check_exits_1_when_the_configuration_does_not_reproduce_the_measurements(fitted, capsys):
+    kind, measured, calibrated, truth = fitted
+    code, out, err = _check(capsys, kind, measured, "--config", str(calibrated))
+    assert code == 0, err
+    assert out.splitlines()[-1] == "Reproduced: RMS within 1.5 sigma, no row beyond 3 sigma."
+    code, out, err = _check(capsys, kind, measured, "--config", str(truth), "--json")  # the truth: the noise alone
+    assert code == 0 and json.loads(out)["verdict"]["reproduced"], out
+    # the drawing, uncalibrated: every row far beyond 3 sigma
+    code, out, err = _check(capsys, kind, measured)
+    assert code == 1 and err == ""
+    rows = load_config(calibrated).calibration.posterior.rows
+    assert out.splitlines()[-1].startswith("Not reproduced (exit 1): RMS ")
+    assert f"; {rows} row(s) beyond --row-max-sigma 3: {measured}:" in out.splitlines()[-1]
+    code, out, _ = _check(capsys, kind, measured, "--json")
+    verdict = json.loads(out)["verdict"]
+    assert code == 1 and not verdict["reproduced"] and verdict["rows_beyond"] == rows
+    # the thresholds are the operator's: the calibrated configuration against a tight RMS
+    code, out, _ = _check(capsys, kind, measured, "--config", str(calibrated), "--max-rms-sigma", "0.1", "--json")
+    assert code == 1 and json.loads(out)["verdict"]["reasons"][0].startswith("RMS ")
+    code, out, err = _check(capsys, kind, measured, "--config", str(calibrated), "--row-max-sigma", "0")
+    assert code == 2 and err.strip() == "tracker: error: --row-max-sigma: must be > 0, got 0"
+
+
+def test_check_help_gives_the_exit_status(capsys):
+    code, out, _ = run(capsys, "calibrate", "check", "--help")
+    assert code == 0
+    text = " ".join(out.split())
+    assert "Exit status: 0 when the configuration reproduces the measurements" in text
+    assert "1 when it does not (recalibrate), 2 for an error" in text and "--max-rms-sigma S" in text

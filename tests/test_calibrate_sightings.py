@@ -187,10 +187,10 @@ def test_plan_simulate_fit_check_and_track_a_night(tmp_path, capsys):
     assert result["residuals"]["after"]["rms_sigma"] < 1.2 and "translation" in result["identifiability"]["blind"]
     assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert load_config(calibrated).calibration.posterior.measurements == "star sightings"
-    for config, low, high in ((calibrated, 0.0, 1.0), (truth, 0.4, 1.8), (DESIGNED, 30, 1e9)):  # 16 residuals, ~15 seen
+    for config, low, high, status in ((calibrated, 0.0, 1.0, 0), (truth, 0.4, 1.8, 0), (DESIGNED, 30, 1e9, 1)):
         code, out, err = run(capsys, "calibrate", "check", "--config", str(config), "--sightings", str(measured),
-                             "--json")
-        assert code == 0, err
+                             "--json")  # 16 residuals, ~15 seen; the drawing does not reproduce them: exit 1
+        assert code == status, err
         assert low < json.loads(out)["residuals"]["rms_sigma"] < high, (config, out)
     # the schedule's recording streamed to the controller simulator over loopback, 20x faster
     with ControllerSim("127.0.0.1", port=0, initial_length_mm=trajectory.length_mm[0], lag_s=0.02,
@@ -251,7 +251,7 @@ def test_satellite_sightings_are_weighted_by_the_orbit_term(tmp_path, capsys):
     assert code == 0, err
     assert json.loads(out)["kind"] == "satellite sightings"
     code, out, err = run(capsys, "calibrate", "check", "--config", DESIGNED, "--sightings", str(measured), "--json")
-    assert code == 0, err
+    assert code == 1, err  # the drawing against a drawn truth: not reproduced
     checked = json.loads(out)
     assert "orbit term added" in checked["note"]
     per_row = np.array([row["offset_arcsec"] for row in checked["per_row"]])

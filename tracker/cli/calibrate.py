@@ -15,6 +15,8 @@ from tracker.exceptions import ConfigError
 POSE_SIGMA_MM = 0.02
 POSE_SIGMA_DEG = math.degrees(20e-6)  # 20 urad
 SIGHTING_SIGMA_ARCSEC = 2.0
+CHECK_RMS_SIGMA = 1.5  # noise alone: RMS 1 +- 1 / sqrt(2 x rows x dimension); 1.5 is > 5 of those for 10 sightings
+CHECK_ROW_SIGMA = 3.0
 ARCSEC = math.pi / 180.0 / 3600.0
 #: sightings made at a station whose frame is turned this much from the configuration's are another station's
 #: (~11 km on the ground): refused; nearer, the fit takes the turn into the mount's alignment, with a warning
@@ -52,13 +54,20 @@ def add_parser(verbs):
     _add_sighting_options(fit)
     fit.set_defaults(run=run_fit)
     check = actions.add_parser(
-        "check", help="residuals of a configuration against measurements, without fitting",
+        "check", help="residuals of a configuration against measurements, without fitting; exit 1 if they fail",
         description="The residuals of a configuration (e.g. last week's calibration) against measurements "
-        "(e.g. tonight's): RMS, max and per row, in sigma and in physical units.")
+        "(e.g. tonight's): RMS, max and per row, in sigma and in physical units. Exit status: 0 when the "
+        "configuration reproduces the measurements (RMS within --max-rms-sigma and no row beyond "
+        "--row-max-sigma), 1 when it does not (recalibrate), 2 for an error.")
     add_common(check, orientation=False)
     given = check.add_mutually_exclusive_group(required=True)
     given.add_argument("--sightings", metavar="FILE", help="star or satellite sightings (CSV)")
     given.add_argument("--poses", metavar="FILE", help="laser-tracker poses (CSV)")
+    check.add_argument("--max-rms-sigma", metavar="S", type=float, default=CHECK_RMS_SIGMA,
+                       help=f"exit 1 when the residuals' RMS is above S sigma (default {CHECK_RMS_SIGMA:g}: a "
+                       "calibration that holds has about 1)")
+    check.add_argument("--row-max-sigma", metavar="S", type=float, default=CHECK_ROW_SIGMA,
+                       help=f"exit 1 when a row's residual is beyond S sigma (default {CHECK_ROW_SIGMA:g})")
     _add_sighting_options(check)
     check.set_defaults(run=run_check)
     return calibrate

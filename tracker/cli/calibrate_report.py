@@ -179,11 +179,15 @@ def fit_lines(d):
 
 
 def run_check(args, out):
+    """``tracker calibrate check``: exit 0 when the configuration reproduces the measurements (RMS within
+    ``--max-rms-sigma``, no row beyond ``--row-max-sigma``), 1 when it does not."""
     import numpy as np
 
     from tracker.cli.render import dumps
 
     config = load(args)
+    positive(args.max_rms_sigma, "--max-rms-sigma")
+    positive(args.row_max_sigma, "--row-max-sigma")
     path = args.sightings or args.poses
     rows = read_rows(path, station=config.station)
     model, problem, note = problem_of(config, rows, args)
@@ -192,18 +196,31 @@ def run_check(args, out):
     physical = problem.physical(residual)
     per_row = [{"where": rows.where(k), "residual_sigma": float(np.sqrt((residual[k] ** 2).mean())),
                 **{name: float(values[k]) for name, values in physical.items()}} for k in range(len(rows))]
+    beyond = [row["where"] for row in per_row if row["residual_sigma"] > args.row_max_sigma]
+    reasons = ([f"RMS {summary['rms_sigma']:.3f} sigma above --max-rms-sigma {args.max_rms_sigma:g}"]
+               if summary["rms_sigma"] > args.max_rms_sigma else [])
+    if beyond:
+        reasons.append(f"{len(beyond)} row(s) beyond --row-max-sigma {args.row_max_sigma:g}: {', '.join(beyond[:5])}"
+                       + (" ..." if len(beyond) > 5 else ""))
     calibration = config.calibration.posterior
     document = {"config": config.described_source(), "calibrated": bool(calibration and calibration.calibrated),
                 "measurements": rows.kind, "file": str(path), "rows": len(rows), "note": note,
-                "residuals": summary, "per_row": per_row}
+                "residuals": summary, "per_row": per_row,
+                "verdict": {"reproduced": not reasons, "max_rms_sigma": args.max_rms_sigma,
+                            "row_max_sigma": args.row_max_sigma, "rows_beyond": len(beyond), "reasons": reasons}}
+    status = 1 if reasons else 0
     if args.json:
         print(dumps(document), file=out)
-        return 0
+        return status
     print(residual_line(f"{config.described_source()} against {len(rows)} {rows.kind} of {path}", summary), file=out)
     if calibration and calibration.calibrated:
         print(f"(calibrated by {calibration.describe()})", file=out)
     for row in per_row:
         extra = ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("where", "residual_sigma"))
         print(f"  {row['where']}: {row['residual_sigma']:.2f} sigma ({extra})", file=out)
-    return 0
-
+    if reasons:
+        print(f"Not reproduced (exit 1): {'; '.join(reasons)}: recalibrate (tracker calibrate fit).", file=out)
+    else:
+        print(f"Reproduced: RMS within {args.max_rms_sigma:g} sigma, no row beyond {args.row_max_sigma:g} sigma.",
+              file=out)
+    return status
