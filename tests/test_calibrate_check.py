@@ -77,3 +77,35 @@ def test_check_help_gives_the_exit_status(capsys):
     text = " ".join(out.split())
     assert "Exit status: 0 when the configuration reproduces the measurements" in text
     assert "1 when it does not (recalibrate), 2 for an error" in text and "--max-rms-sigma S" in text
+
+
+def test_the_readmes_rehearsal_is_a_block_that_runs_when_copied():
+    """Each line of the README's rehearsal parses with the real parser, and each reads only what a line before
+    it wrote (the run itself, ~10 s, is the fixtures' above with fewer rows)."""
+    import re
+    import shlex
+
+    from tracker.cli.main import build_parser
+    from tracker.shipped import shipped_file
+
+    readme = (shipped_file("config", "default.toml").parents[1] / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"A rehearsal before hardware, as it runs when copied.*?\n```\n(.*?)```", readme, re.S).group(1)
+    lines = [shlex.split(line) for line in block.strip().splitlines()]
+    assert [line[:3] for line in lines] == [["tracker", "calibrate", "plan"], ["tracker", "calibrate", "simulate"],
+                                            ["tracker", "calibrate", "fit"], ["tracker", "calibrate", "check"],
+                                            ["tracker", "plan", "--config"]]
+    written = set()
+    for line in lines:
+        args = build_parser().parse_args(line[1:])  # a missing --csv, --schedule or --out exits 2 here
+        for name in ("schedule", "measurements", "sightings", "config"):
+            value = getattr(args, name, None)
+            assert not isinstance(value, str) or value in written, (line, value)  # plan's --sightings is N
+        written |= {getattr(args, name) for name in ("csv", "out") if getattr(args, name, None)}
+    assert written >= {"sightings.csv", "measured.csv", "calibrated.toml"}
+
+
+@pytest.mark.parametrize("verb", ["plan", "simulate"])
+def test_the_sigma_deg_default_is_given_in_degrees(capsys, verb):
+    code, out, _ = run(capsys, "calibrate", verb, "--help")
+    assert code == 0
+    assert "rotation component (default 0.00114592: 20 urad)" in " ".join(out.split())  # 20e-6 rad in degrees

@@ -123,7 +123,7 @@ def _add_plan(actions):
     poses.add_argument("--sigma-mm", type=float, default=POSE_SIGMA_MM,
                        help=f"the tracker's 1 sigma per coordinate, for the choice (default {POSE_SIGMA_MM:g})")
     poses.add_argument("--sigma-deg", type=float, default=POSE_SIGMA_DEG,
-                       help="the tracker's 1 sigma per rotation component (default 20 urad)")
+                       help=f"the tracker's 1 sigma per rotation component (default {POSE_SIGMA_DEG:.6g}: 20 urad)")
     plan.set_defaults(run=run_plan)
 
 
@@ -142,7 +142,8 @@ def _add_simulate(actions):
     simulate.add_argument("--sigma-mm", type=float, default=POSE_SIGMA_MM,
                           help=f"laser tracker's 1 sigma per coordinate (default {POSE_SIGMA_MM:g})")
     simulate.add_argument("--sigma-deg", type=float, default=POSE_SIGMA_DEG,
-                          help="laser tracker's 1 sigma per rotation component (default 20 urad)")
+                          help=f"laser tracker's 1 sigma per rotation component (default {POSE_SIGMA_DEG:.6g}: "
+                          "20 urad)")
     _add_sighting_options(simulate)
     simulate.set_defaults(run=run_simulate)
 
