@@ -17,7 +17,7 @@ def _ok(*args):
     assert info.value.code == 0, args
 
 
-@pytest.fixture(scope="module", params=["sightings"])
+@pytest.fixture(scope="module", params=["sightings", "poses"])
 def fitted(request, tmp_path_factory):
     """A rehearsal, fitted: ``(kind, measured, calibrated, truth, fit document)``."""
     kind = request.param

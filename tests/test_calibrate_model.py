@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tracker.calibrate.model import PlatformModel, mount_angles_deg
-from tracker.calibrate.predict import pose_model, pose_whitening, sighting_model, solve_poses
+from tracker.calibrate.predict import pose_model, sighting_model, solve_poses
 from tracker.cli.config import load_config
 from tracker.exceptions import SettingError
 from tracker.hexapod.attitude import rotation_matrix
@@ -67,10 +67,9 @@ def test_pose_jacobian_matches_central_differences(model, rng):
     theta = model.physical(rng.normal(size=len(PARAMETERS)))
     r, q = poses(model.like, rng)
     legs = leg_lengths_m(r, q, model.state(theta).geometry) + rng.normal(0, 1e-5, (len(r), 6))
-    whitening = pose_whitening(model, r, q)
-    error, jac = pose_model(model, theta, legs, r, q, whitening)
+    error, jac = pose_model(model, theta, legs, r, q)  # the whitening on theta's geometry: its derivative included
     spread = np.sqrt(np.diag(model.prior))
-    fd = central_differences(lambda t: pose_model(model, t, legs, r, q, whitening)[0], theta, spread)
+    fd = central_differences(lambda t: pose_model(model, t, legs, r, q)[0], theta, spread)
     assert np.max(np.abs(fd - jac) * spread) < 1e-6 * np.max(np.abs(jac) * spread)
     assert np.all(jac[:, :, 42:] == 0.0)  # a laser tracker sees neither the mount nor the boresight
 

@@ -191,9 +191,9 @@ def test_plan_simulate_fit_check_end_to_end(tmp_path, capsys):
                                                      real.geometry.platform_joints_m().ravel()]) * 1e3)
     sigma_mm = np.array([p["sigma"] for p in result["parameters"]])[:36]
     assert np.all(errors_mm < 5 * sigma_mm)
-    for config, low, high in ((calibrated, 0.7, 1.1), (truth, 0.75, 1.3), (DESIGNED, 10, 1e9)):
+    for config, low, high, status in ((calibrated, 0.7, 1.1, 0), (truth, 0.75, 1.3, 0), (DESIGNED, 10, 1e9, 1)):
         code, out, err = run(capsys, "calibrate", "check", "--config", str(config), "--poses", str(measured), "--json")
-        assert code == 0, err
+        assert code == status, err  # the drawing does not reproduce them: exit 1
         assert low < json.loads(out)["residuals"]["rms_sigma"] < high
 
 

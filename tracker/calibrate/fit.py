@@ -21,35 +21,37 @@ import time
 
 import numpy as np
 
-from tracker.calibrate.predict import pose_model, pose_whitening, sighting_model
+from tracker.calibrate.predict import pose_model, pose_residual_terms, pose_whitening, sighting_model
 from tracker.hexapod.identification import (
     BORESIGHT_SLICE,
     MOUNT_SLICE,
+    N_GEOMETRIC,
     PARAMETERS,
     ROLL_INDEX,
     boresight_angle_axes,
 )
+from tracker.hexapod.kinematics import jacobian_from_legs
 
 K = len(PARAMETERS)
 ARCSEC = math.pi / 180.0 / 3600.0
 
 
 class PoseProblem:
-    """Laser-tracker poses as residuals: the implied pose error over the tracker's sigma, 6 per row."""
+    """Laser-tracker poses as residuals: the implied pose error over the tracker's sigma, 6 per row
+    (:func:`~tracker.calibrate.predict.pose_model`: linearised on the platform assessed, not on the drawing)."""
 
     dimension = 6
 
     def __init__(self, model, rows):
         self.model, self.rows = model, rows
-        self.whitening = pose_whitening(model, rows.position_m, rows.rotation)
+        pose_whitening(model, rows.position_m, rows.rotation)  # a pose singular on the drawing: an error up front
         self.sigma = np.concatenate([np.repeat(rows.sigma_m[:, None], 3, 1), np.repeat(rows.sigma_rad[:, None], 3, 1)],
                                     axis=1)  # (N, 6)
 
     def residuals(self, theta, keep=None):
         rows = self.rows
         k = slice(None) if keep is None else keep
-        error, jac = pose_model(self.model, theta, rows.lengths_m[k], rows.position_m[k], rows.rotation[k],
-                                self.whitening[k])
+        error, jac = pose_model(self.model, theta, rows.lengths_m[k], rows.position_m[k], rows.rotation[k])
         return error / self.sigma[k], jac / self.sigma[k][..., None]
 
     def physical(self, normalized, keep=None):
@@ -256,23 +258,27 @@ def fit_poses_batch(model, lengths_m, position_m, rotation, sigma_m, sigma_rad, 
     r = np.asarray(position_m, dtype=float)
     q = np.asarray(rotation, dtype=float)
     b, n = lengths.shape[:2]
-    whitening = pose_whitening(model, r.reshape(-1, 3), q.reshape(-1, 3, 3)).reshape(b, n, 6, 6)
+    pose_whitening(model, r.reshape(-1, 3), q.reshape(-1, 3, 3))  # a pose singular on the drawing: an error
     sigma = np.concatenate([np.full(3, sigma_m), np.full(3, sigma_rad)])
     x = np.zeros((b, K))
     for _ in range(iterations):
         theta = model.physical(x)
         base = theta[:, 0:18].reshape(b, 1, 6, 3)
         platform = theta[:, 18:36].reshape(b, 1, 6, 3)
-        legs = r[:, :, None, :] + platform @ np.swapaxes(q, -1, -2) - base  # r + Q p'_i
+        qp = platform @ np.swapaxes(q, -1, -2)  # Q p'_i, (B, N, 6, 3)
+        legs = r[:, :, None, :] + qp - base
         distance = np.linalg.norm(legs, axis=-1)
         u = legs / distance[..., None]
         c = distance + theta[:, None, 36:42]
+        whitening = np.linalg.inv(jacobian_from_legs(u, qp))  # on each dataset's current geometry, as pose_model
         dc = np.zeros((b, n, 6, K))
         leg, axis = np.arange(6)[:, None], np.arange(3)[None, :]
         dc[:, :, leg, 3 * leg + axis] = -u  # each leg's own joints' columns
         dc[:, :, leg, 18 + 3 * leg + axis] = u @ q  # Q^T u_i
         dc[:, :, np.arange(6), 36 + np.arange(6)] = 1.0
-        residual = (whitening @ (c - lengths)[..., None])[..., 0] / sigma
+        error = (whitening @ (c - lengths)[..., None])[..., 0]
+        residual = error / sigma
+        dc[..., :N_GEOMETRIC] -= pose_residual_terms(u, distance, qp, q, error)
         a = (((whitening @ dc) / sigma[:, None]).reshape(b * n * 6, K) @ model.scale).reshape(b, n * 6, K)
         normal = np.swapaxes(a, 1, 2) @ a + np.eye(K)
         gradient = (np.swapaxes(a, 1, 2) @ residual.reshape(b, -1, 1))[..., 0] + x

@@ -32,7 +32,7 @@ from tracker.hexapod.identification import (
     leg_parameter_jacobian,
     pose_parameter_jacobian,
 )
-from tracker.hexapod.kinematics import forward_kinematics, jacobian, leg_lengths_m
+from tracker.hexapod.kinematics import forward_kinematics, jacobian, jacobian_from_legs, leg_lengths_m
 from tracker.linalg import skew
 
 K = len(PARAMETERS)
@@ -119,8 +119,14 @@ def sighting_model(model, theta, lengths_m, target_enu, seed=None):
 
 
 def pose_whitening(model, position_m, rotation):
-    """Return ``J_0^-1`` ``(N, 6, 6)`` at measured poses on the drawing: legs' residuals -> pose error (m, rad)."""
-    jac = jacobian(position_m, rotation, model.like)
+    """Return ``J_0^-1`` ``(N, 6, 6)`` at measured poses on the drawing: legs' residuals -> pose error (m, rad).
+
+    Raises :class:`~tracker.exceptions.KinematicsError` when a pose is singular (its leg residuals say nothing of
+    the pose)."""
+    return _inverse(jacobian(position_m, rotation, model.like))
+
+
+def _inverse(jac):
     try:
         return np.linalg.inv(jac)
     except np.linalg.LinAlgError:
@@ -128,16 +134,47 @@ def pose_whitening(model, position_m, rotation):
                               "the pose") from None
 
 
-def pose_model(model, theta, lengths_m, position_m, rotation, whitening):
+def pose_residual_terms(unit_legs, distance_m, turned_joints, rotation, error):
+    """Return ``(N, 6, 42)``: ``(dJ/dg) e`` of the pose error ``e`` ``(N, 6)`` held fixed, at poses whose unit
+    legs, leg distances and ``Q p'_i`` are given (``(N, 6, 3)``, ``(N, 6)``, ``(N, 6, 3)``; batches broadcast).
+
+    Row ``i`` of ``J e`` is ``u_i . v_i`` with ``v_i = e_r + e_w x Q p'_i``, so its derivatives are
+    ``-(I - u_i u_i^T) v_i / d_i`` for the base joint and ``Q^T ((I - u_i u_i^T) v_i / d_i + u_i x e_w)`` for the
+    platform joint; the offsets do not enter ``J``.
+    """
+    u, qp = unit_legs, turned_joints
+    e = np.asarray(error, dtype=float)[..., None, :]
+    v = e[..., :3] + np.cross(e[..., 3:], qp)
+    across = (v - u * np.einsum("...ij,...ij->...i", u, v)[..., None]) / distance_m[..., None]
+    platform = np.einsum("...ka,...ik->...ia", rotation, across + np.cross(u, e[..., 3:]))  # Q^T (...)
+    out = np.zeros(u.shape[:-2] + (6, N_GEOMETRIC))
+    leg = np.arange(6)
+    for axis in range(3):
+        out[..., leg, 3 * leg + axis] = -across[..., axis]
+        out[..., leg, 18 + 3 * leg + axis] = platform[..., axis]
+    return out
+
+
+def pose_model(model, theta, lengths_m, position_m, rotation):
     """Return ``(pose error (N, 6), jacobian (N, 6, 48))`` of laser-tracker poses, in m and rad (not divided by sigma).
 
-    ``pose error = J_0^-1 (c(r_m, Q_m; theta) - l)``: the measured pose less the one the legs reach on the
-    parameters' geometry, to first order. Only the 42 geometric parameters enter.
+    ``pose error = J^-1 (c(r_m, Q_m; theta) - l)``: the measured pose less the one the legs reach on the
+    parameters' geometry, to first order about the measured pose on that geometry (``J`` its kinematic
+    Jacobian there), so that the residuals of a platform are the same whichever configuration states it (a
+    fit's, and ``calibrate check`` of the configuration it wrote). Only the 42 geometric parameters enter;
+    the Jacobian is exact: ``J^-1 (dc/dg - (dJ/dg) e)`` (:func:`pose_residual_terms`).
     """
     state = model.state(theta)
-    c = leg_lengths_m(position_m, rotation, state.geometry)
+    g = state.geometry
+    q = np.asarray(rotation, dtype=float)
+    qp = np.swapaxes(q @ g.platform_joints_m().T, -1, -2)
+    legs = np.asarray(position_m, dtype=float)[:, None, :] + qp - g.base_joints_m()
+    distance = np.linalg.norm(legs, axis=-1)
+    u = legs / distance[..., None]
+    whitening = _inverse(jacobian_from_legs(u, qp))
+    c = distance + g.leg_offsets()
     error = np.einsum("nij,nj->ni", whitening, c - np.asarray(lengths_m, dtype=float))
-    dc, _ = leg_parameter_jacobian(position_m, rotation, state.geometry)
+    dc, _ = leg_parameter_jacobian(position_m, rotation, g)
     jac = np.zeros(error.shape + (K,))
-    jac[:, :, :N_GEOMETRIC] = whitening @ dc
+    jac[:, :, :N_GEOMETRIC] = whitening @ (dc - pose_residual_terms(u, distance, qp, q, error))
     return error, jac
