@@ -8,8 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 import pytest
 
-from tracker.calibrate.measurements import recorded_station, station_line
-from tracker.cli.calibrate import station_mismatch
+from tracker.calibrate.measurements import recorded_station, station_line, station_mismatch
 from tracker.cli.config import load_config
 from tracker.cli.main import main
 from tracker.exceptions import MeasurementError

@@ -194,6 +194,10 @@ def _times(source, rows, strings):
     return out
 
 
+#: sightings made at a station whose frame is turned this much from the configuration's are another station's
+#: (~11 km on the ground): refused; nearer, the fit takes the turn into the mount's alignment, with a warning
+STATION_TURN_MAX_DEG = 0.1
+STATION_SAME_M = 1.0  # closer than this (the station comment keeps 1 cm): the same station, nothing said
 STATION_PREFIX = "station:"
 STATION_KEYS = ("latitude_deg", "longitude_deg", "height_m")
 
@@ -237,6 +241,38 @@ def recorded_station(text, source):
                                    "longitude_deg LON; height_m H'")
         return found
     return None
+
+
+def station_mismatch(recorded, station, source):
+    """Return None when ``recorded`` (:func:`~tracker.calibrate.measurements.recorded_station`) is the
+    configuration's ``station`` (within :data:`STATION_SAME_M`), a warning line when it is near; raise
+    :class:`~tracker.exceptions.MeasurementError` when its frame is turned more than
+    :data:`STATION_TURN_MAX_DEG` from the station's (another station)."""
+    from tracker.sky.station import itrs_from_geodetic_m
+
+    ours = (station.latitude_deg, station.longitude_deg, station.height_m)
+    theirs = tuple(recorded[key] for key in ("latitude_deg", "longitude_deg", "height_m"))
+    distance_m = float(np.linalg.norm(itrs_from_geodetic_m(*theirs) - itrs_from_geodetic_m(*ours)))
+    if distance_m < STATION_SAME_M:
+        return None
+    turn = _enu_from_itrs(*theirs[:2]) @ _enu_from_itrs(*ours[:2]).T
+    turn_deg = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(turn) - 1.0) / 2.0))))
+    where = (f"{source}:{recorded['line']}: sighted at {recorded['name'] or 'a station'} ({theirs[0]:.4f}, "
+             f"{theirs[1]:.4f} deg, {theirs[2]:.0f} m), the configuration's station is {station.name} ({ours[0]:.4f}, "
+             f"{ours[1]:.4f} deg, {ours[2]:.0f} m), "
+             + (f"{distance_m / 1e3:,.0f} km away" if distance_m >= 1e4 else f"{distance_m:,.0f} m away"))
+    if turn_deg > STATION_TURN_MAX_DEG:
+        raise MeasurementError(f"{where}: its sky is turned {turn_deg:.2f} deg from the station's: give the "
+                               "--config of the station the sightings were made at")
+    return (f"{where}: the fit takes the {turn_deg * 3600:.1f} arcsec turn of its sky into the mount's alignment, "
+            "valid at the configuration's station only")
+
+
+def _enu_from_itrs(latitude_deg, longitude_deg):
+    """The rotation from ITRS to the ENU axes at a place (as :meth:`tracker.sky.station.Station.enu_from_itrs`)."""
+    lat, lon = math.radians(latitude_deg), math.radians(longitude_deg)
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
 
 
 def parse_measurements(text, source):

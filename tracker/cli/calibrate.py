@@ -18,10 +18,6 @@ SIGHTING_SIGMA_ARCSEC = 2.0
 CHECK_RMS_SIGMA = 1.5  # noise alone: RMS 1 +- 1 / sqrt(2 x rows x dimension); 1.5 is > 5 of those for 10 sightings
 CHECK_ROW_SIGMA = 3.0
 ARCSEC = math.pi / 180.0 / 3600.0
-#: sightings made at a station whose frame is turned this much from the configuration's are another station's
-#: (~11 km on the ground): refused; nearer, the fit takes the turn into the mount's alignment, with a warning
-STATION_TURN_MAX_DEG = 0.1
-STATION_SAME_M = 1.0  # closer than this (the station comment keeps 1 cm): the same station, nothing said
 
 
 def add_parser(verbs):
@@ -154,8 +150,14 @@ def _add_simulate(actions):
 def read_rows(path, schedule=False, station=None):
     """The measurement (or schedule) rows of a CSV file; with ``station`` (the configuration's), sightings made
     at another station (their ``# station:`` comment) are refused, and a nearby one is warned of
-    (:func:`station_mismatch`)."""
-    from tracker.calibrate.measurements import SightingRows, parse_measurements, parse_schedule, recorded_station
+    (:func:`~tracker.calibrate.measurements.station_mismatch`)."""
+    from tracker.calibrate.measurements import (
+        SightingRows,
+        parse_measurements,
+        parse_schedule,
+        recorded_station,
+        station_mismatch,
+    )
     from tracker.cli.common import warn
     from tracker.exceptions import MeasurementError
     from tracker.files import read_text
@@ -169,43 +171,6 @@ def read_rows(path, schedule=False, station=None):
             if line:
                 warn([line])
     return rows
-
-
-def station_mismatch(recorded, station, source):
-    """Return None when ``recorded`` (:func:`~tracker.calibrate.measurements.recorded_station`) is the
-    configuration's ``station`` (within :data:`STATION_SAME_M`), a warning line when it is near; raise
-    :class:`~tracker.exceptions.MeasurementError` when its frame is turned more than
-    :data:`STATION_TURN_MAX_DEG` from the station's (another station)."""
-    import numpy as np
-
-    from tracker.exceptions import MeasurementError
-    from tracker.sky.station import itrs_from_geodetic_m
-
-    ours = (station.latitude_deg, station.longitude_deg, station.height_m)
-    theirs = tuple(recorded[key] for key in ("latitude_deg", "longitude_deg", "height_m"))
-    distance_m = float(np.linalg.norm(itrs_from_geodetic_m(*theirs) - itrs_from_geodetic_m(*ours)))
-    if distance_m < STATION_SAME_M:
-        return None
-    turn = _enu_from_itrs(*theirs[:2]) @ _enu_from_itrs(*ours[:2]).T
-    turn_deg = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(turn) - 1.0) / 2.0))))
-    where = (f"{source}:{recorded['line']}: sighted at {recorded['name'] or 'a station'} ({theirs[0]:.4f}, "
-             f"{theirs[1]:.4f} deg, {theirs[2]:.0f} m), the configuration's station is {station.name} ({ours[0]:.4f}, "
-             f"{ours[1]:.4f} deg, {ours[2]:.0f} m), "
-             + (f"{distance_m / 1e3:,.0f} km away" if distance_m >= 1e4 else f"{distance_m:,.0f} m away"))
-    if turn_deg > STATION_TURN_MAX_DEG:
-        raise MeasurementError(f"{where}: its sky is turned {turn_deg:.2f} deg from the station's: give the "
-                               "--config of the station the sightings were made at")
-    return (f"{where}: the fit takes the {turn_deg * 3600:.1f} arcsec turn of its sky into the mount's alignment, "
-            "valid at the configuration's station only")
-
-
-def _enu_from_itrs(latitude_deg, longitude_deg):
-    """The rotation from ITRS to the ENU axes at a place (as :meth:`tracker.sky.station.Station.enu_from_itrs`)."""
-    import numpy as np
-
-    lat, lon = math.radians(latitude_deg), math.radians(longitude_deg)
-    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
 
 
 def positive(value, name):
