@@ -15,8 +15,11 @@ Two kinds, told apart by their columns (issue 15 item 3):
   ``pm_ra_mas_yr, pm_dec_mas_yr, parallax_mas, radial_velocity_km_s``); with neither, a satellite, whose
   direction comes from the element set or OEM given to the command.
 
-Columns ``t_s``, ``phase`` and ``name`` may be present and are not used. Parsing is pure (text in, arrays
-out); the commands read and write the files.
+Columns ``t_s``, ``phase`` and ``name`` may be present and are not used. A sightings file (a schedule of
+``tracker calibrate plan``, the measurements of ``tracker calibrate simulate``) says where it was made in a
+comment, ``# station: NAME; latitude_deg LAT; longitude_deg LON; height_m H`` (:func:`station_line`,
+:func:`recorded_station`): sightings are directions in that station's frame. Parsing is pure (text in,
+arrays out); the commands read and write the files.
 """
 
 import csv
@@ -189,6 +192,87 @@ def _times(source, rows, strings):
             raise MeasurementError(f"{source}:{line}: utc: not an ISO 8601 time (e.g. 2026-12-14T01:30:00Z): "
                                    f"{raw!r}") from None
     return out
+
+
+#: sightings made at a station whose frame is turned this much from the configuration's are another station's
+#: (~11 km on the ground): refused; nearer, the fit takes the turn into the mount's alignment, with a warning
+STATION_TURN_MAX_DEG = 0.1
+STATION_SAME_M = 1.0  # closer than this (the station comment keeps 1 cm): the same station, nothing said
+STATION_PREFIX = "station:"
+STATION_KEYS = ("latitude_deg", "longitude_deg", "height_m")
+
+
+def station_line(station):
+    """Return the comment (without ``#``) that says at which station sightings are made: its name, latitude and
+    longitude (deg, 7 decimals: 1 cm) and height (m, 2 decimals), read back by :func:`recorded_station`."""
+    name = " ".join(str(station.name).replace(";", " ").split())
+    return (f"{STATION_PREFIX} {name}; latitude_deg {station.latitude_deg:.7f}; longitude_deg "
+            f"{station.longitude_deg:.7f}; height_m {station.height_m:.2f}")
+
+
+def recorded_station(text, source):
+    """Return ``{"name", "latitude_deg", "longitude_deg", "height_m", "line"}`` of the first ``# station:`` comment
+    of a measurements or schedule CSV ``text`` (:func:`station_line`), or None without one; a malformed one
+    is a :class:`~tracker.exceptions.MeasurementError` naming ``source`` and the line."""
+    for number, line in enumerate(io.StringIO(text), start=1):
+        stripped = line.strip()
+        if not stripped.startswith("#"):
+            continue
+        body = stripped[1:].strip()
+        if not body.startswith(STATION_PREFIX):
+            continue
+        name, *fields = (part.strip() for part in body[len(STATION_PREFIX):].split(";"))
+        found = {"name": name, "line": number}
+        for field in fields:
+            key, _, value = field.partition(" ")
+            try:
+                number_value = float(value)
+            except ValueError:
+                number_value = math.nan
+            if key in STATION_KEYS and math.isfinite(number_value):
+                found[key] = number_value
+        if not (-90.0 <= found.get("latitude_deg", 0.0) <= 90.0 and -180.0 <= found.get("longitude_deg", 0.0) <= 360.0):
+            raise MeasurementError(f"{source}:{number}: the station comment's latitude_deg must be within [-90, 90] "
+                                   "and its longitude_deg within [-180, 360]")
+        missing = [key for key in STATION_KEYS if key not in found]
+        if missing:
+            raise MeasurementError(f"{source}:{number}: the station comment lacks {', '.join(missing)} (or gives "
+                                   f"no number): expected '# {STATION_PREFIX} NAME; latitude_deg LAT; "
+                                   "longitude_deg LON; height_m H'")
+        return found
+    return None
+
+
+def station_mismatch(recorded, station, source):
+    """Return None when ``recorded`` (:func:`~tracker.calibrate.measurements.recorded_station`) is the
+    configuration's ``station`` (within :data:`STATION_SAME_M`), a warning line when it is near; raise
+    :class:`~tracker.exceptions.MeasurementError` when its frame is turned more than
+    :data:`STATION_TURN_MAX_DEG` from the station's (another station)."""
+    from tracker.sky.station import itrs_from_geodetic_m
+
+    ours = (station.latitude_deg, station.longitude_deg, station.height_m)
+    theirs = tuple(recorded[key] for key in ("latitude_deg", "longitude_deg", "height_m"))
+    distance_m = float(np.linalg.norm(itrs_from_geodetic_m(*theirs) - itrs_from_geodetic_m(*ours)))
+    if distance_m < STATION_SAME_M:
+        return None
+    turn = _enu_from_itrs(*theirs[:2]) @ _enu_from_itrs(*ours[:2]).T
+    turn_deg = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(turn) - 1.0) / 2.0))))
+    where = (f"{source}:{recorded['line']}: sighted at {recorded['name'] or 'a station'} ({theirs[0]:.4f}, "
+             f"{theirs[1]:.4f} deg, {theirs[2]:.0f} m), the configuration's station is {station.name} ({ours[0]:.4f}, "
+             f"{ours[1]:.4f} deg, {ours[2]:.0f} m), "
+             + (f"{distance_m / 1e3:,.0f} km away" if distance_m >= 1e4 else f"{distance_m:,.0f} m away"))
+    if turn_deg > STATION_TURN_MAX_DEG:
+        raise MeasurementError(f"{where}: its sky is turned {turn_deg:.2f} deg from the station's: give the "
+                               "--config of the station the sightings were made at")
+    return (f"{where}: the fit takes the {turn_deg * 3600:.1f} arcsec turn of its sky into the mount's alignment, "
+            "valid at the configuration's station only")
+
+
+def _enu_from_itrs(latitude_deg, longitude_deg):
+    """The rotation from ITRS to the ENU axes at a place (as :meth:`tracker.sky.station.Station.enu_from_itrs`)."""
+    lat, lon = math.radians(latitude_deg), math.radians(longitude_deg)
+    sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
 
 
 def parse_measurements(text, source):

@@ -15,6 +15,8 @@ from tracker.exceptions import ConfigError
 POSE_SIGMA_MM = 0.02
 POSE_SIGMA_DEG = math.degrees(20e-6)  # 20 urad
 SIGHTING_SIGMA_ARCSEC = 2.0
+CHECK_RMS_SIGMA = 1.5  # noise alone: RMS 1 +- 1 / sqrt(2 x rows x dimension); 1.5 is > 5 of those for 10 sightings
+CHECK_ROW_SIGMA = 3.0
 ARCSEC = math.pi / 180.0 / 3600.0
 
 
@@ -48,13 +50,20 @@ def add_parser(verbs):
     _add_sighting_options(fit)
     fit.set_defaults(run=run_fit)
     check = actions.add_parser(
-        "check", help="residuals of a configuration against measurements, without fitting",
+        "check", help="residuals of a configuration against measurements, without fitting; exit 1 if they fail",
         description="The residuals of a configuration (e.g. last week's calibration) against measurements "
-        "(e.g. tonight's): RMS, max and per row, in sigma and in physical units.")
+        "(e.g. tonight's): RMS, max and per row, in sigma and in physical units. Exit status: 0 when the "
+        "configuration reproduces the measurements (RMS within --max-rms-sigma and no row beyond "
+        "--row-max-sigma), 1 when it does not (recalibrate), 2 for an error.")
     add_common(check, orientation=False)
     given = check.add_mutually_exclusive_group(required=True)
     given.add_argument("--sightings", metavar="FILE", help="star or satellite sightings (CSV)")
     given.add_argument("--poses", metavar="FILE", help="laser-tracker poses (CSV)")
+    check.add_argument("--max-rms-sigma", metavar="S", type=float, default=CHECK_RMS_SIGMA,
+                       help=f"exit 1 when the residuals' RMS is above S sigma (default {CHECK_RMS_SIGMA:g}: a "
+                       "calibration that holds has about 1)")
+    check.add_argument("--row-max-sigma", metavar="S", type=float, default=CHECK_ROW_SIGMA,
+                       help=f"exit 1 when a row's residual is beyond S sigma (default {CHECK_ROW_SIGMA:g})")
     _add_sighting_options(check)
     check.set_defaults(run=run_check)
     return calibrate
@@ -80,8 +89,9 @@ def _add_plan(actions):
         "(--poses: reachable poses about home), chosen for the largest information (greedy D-optimal on the "
         "scaled identification Jacobian; the noise-amplification index is reported) and ordered for short "
         "slews. Writes the schedule as CSV (the legs to hold, the target, the time) and, with --out, as a "
-        "recording tracker track can execute (each pose held for --dwell-s, quintic slews within the leg "
-        "limits between them).")
+        "recording tracker track can execute (each pose held for --dwell-s, quintic slews between them timed "
+        "for --rate: the cubic the controller executes between the samples within 90 % of the leg limits), "
+        "re-checked as tracker track re-checks it before it is written.")
     add_common(plan, orientation=False)
     what = plan.add_mutually_exclusive_group(required=True)
     what.add_argument("--sightings", type=int, metavar="N", help="N star sightings")
@@ -90,7 +100,7 @@ def _add_plan(actions):
     plan.add_argument("--out", metavar="FILE.mcap", help="also write the schedule as a recording for tracker track")
     plan.add_argument("--dwell-s", type=float, default=10.0, help="time each pose is held (default 10)")
     plan.add_argument("--rate", metavar="HZ", type=float, default=10.0,
-                      help="samples per second of the recording (default 10)")
+                      help="samples per second of the recording; the slews are timed for it (default 10)")
     stars = plan.add_argument_group("sightings")
     stars.add_argument("--start", metavar="ISO8601|now", help="when the sightings start (default: now)")
     stars.add_argument("--sigma-arcsec", type=float, default=SIGHTING_SIGMA_ARCSEC,
@@ -109,7 +119,7 @@ def _add_plan(actions):
     poses.add_argument("--sigma-mm", type=float, default=POSE_SIGMA_MM,
                        help=f"the tracker's 1 sigma per coordinate, for the choice (default {POSE_SIGMA_MM:g})")
     poses.add_argument("--sigma-deg", type=float, default=POSE_SIGMA_DEG,
-                       help="the tracker's 1 sigma per rotation component (default 20 urad)")
+                       help=f"the tracker's 1 sigma per rotation component (default {POSE_SIGMA_DEG:.6g}: 20 urad)")
     plan.set_defaults(run=run_plan)
 
 
@@ -128,7 +138,8 @@ def _add_simulate(actions):
     simulate.add_argument("--sigma-mm", type=float, default=POSE_SIGMA_MM,
                           help=f"laser tracker's 1 sigma per coordinate (default {POSE_SIGMA_MM:g})")
     simulate.add_argument("--sigma-deg", type=float, default=POSE_SIGMA_DEG,
-                          help="laser tracker's 1 sigma per rotation component (default 20 urad)")
+                          help=f"laser tracker's 1 sigma per rotation component (default {POSE_SIGMA_DEG:.6g}: "
+                          "20 urad)")
     _add_sighting_options(simulate)
     simulate.set_defaults(run=run_simulate)
 
@@ -136,14 +147,30 @@ def _add_simulate(actions):
 # --- shared --------------------------------------------------------------------------------------------------
 
 
-def read_rows(path, schedule=False):
-    """The measurement (or schedule) rows of a CSV file."""
-    from tracker.calibrate.measurements import parse_measurements, parse_schedule
+def read_rows(path, schedule=False, station=None):
+    """The measurement (or schedule) rows of a CSV file; with ``station`` (the configuration's), sightings made
+    at another station (their ``# station:`` comment) are refused, and a nearby one is warned of
+    (:func:`~tracker.calibrate.measurements.station_mismatch`)."""
+    from tracker.calibrate.measurements import (
+        SightingRows,
+        parse_measurements,
+        parse_schedule,
+        recorded_station,
+        station_mismatch,
+    )
+    from tracker.cli.common import warn
     from tracker.exceptions import MeasurementError
     from tracker.files import read_text
 
     text = read_text(path, MeasurementError, "measurements")
-    return (parse_schedule if schedule else parse_measurements)(text, str(path))
+    rows = (parse_schedule if schedule else parse_measurements)(text, str(path))
+    if station is not None and isinstance(rows, SightingRows):
+        recorded = recorded_station(text, str(path))
+        if recorded is not None:
+            line = station_mismatch(recorded, station, str(path))
+            if line:
+                warn([line])
+    return rows
 
 
 def positive(value, name):
@@ -195,7 +222,9 @@ def problem_of(config, rows, args):
 
 
 def with_parameters(config, model, theta, calibration=None, source="tracker calibrate"):
-    """The configuration with the platform of parameters ``theta``: explicit geometry, mount, boresight."""
+    """The configuration with the platform of parameters ``theta``: explicit geometry, mount, boresight, and the
+    camera's roll (``[calibration]`` ``camera_roll_angle_deg``; ``calibration``: the ``[calibration]`` to
+    write it in, default the configuration's)."""
     from dataclasses import replace
 
     from tracker.calibrate.model import mount_angles_deg
@@ -203,10 +232,8 @@ def with_parameters(config, model, theta, calibration=None, source="tracker cali
     state = model.state(theta)
     yaw, tilt, azimuth = mount_angles_deg(state.enu_from_base)
     station = replace(config.station, mount_yaw_deg=yaw, mount_tilt_deg=tilt, mount_tilt_azimuth_deg=azimuth)
-    changes = {"geometry": state.geometry, "station": station}
-    if calibration is not None:
-        changes["calibration"] = calibration
-    return config.overridden(source, **changes)
+    calibration = replace(calibration or config.calibration, camera_roll_angle_rad=state.roll_rad)
+    return config.overridden(source, geometry=state.geometry, station=station, calibration=calibration)
 
 
 # --- plan ----------------------------------------------------------------------------------------------------
@@ -262,6 +289,7 @@ def _plan_poses(args, config):
     from tracker.cli.common import now_utc, requested_start
     from tracker.files import write_output
     from tracker.hexapod.kinematics import leg_lengths_m
+    from tracker.record.schedule import grid_slew
     from tracker.timeutil import utc_ns
 
     for value, name in ((args.sigma_mm, "--sigma-mm"), (args.sigma_deg, "--sigma-deg"),
@@ -285,7 +313,8 @@ def _plan_poses(args, config):
     chosen = chosen[order_short_slews(legs[chosen], home)]
     start = requested_start(args) or now_utc()
     home_pose = (np.asarray(hexapod.geometry.home_position_m, dtype=float), np.eye(3))
-    time_ns, _ = timed(hexapod.geometry, hexapod.limits, home_pose, r[chosen], q[chosen], utc_ns(start), args.dwell_s)
+    time_ns, _ = timed(hexapod.geometry, hexapod.limits, home_pose, r[chosen], q[chosen], utc_ns(start), args.dwell_s,
+                       slew=grid_slew(args.rate))
     geometric = blocks[chosen].reshape(-1, blocks.shape[2])[:, :42]
     rows = PoseRows(args.csv, np.arange(len(chosen)) + 1, time_ns, legs[chosen], r[chosen], q[chosen],
                     sigma[0][chosen], sigma[1][chosen])
@@ -314,10 +343,12 @@ def _plan_poses(args, config):
 def _plan_sightings(args, config):
     import numpy as np
 
+    from tracker.calibrate.measurements import station_line
     from tracker.calibrate.observe import noise_amplification, plan_sightings, star_filter
     from tracker.cli.common import now_utc, requested_start
     from tracker.files import write_output
     from tracker.hexapod.attitude import angles_from_direction
+    from tracker.record.schedule import grid_slew
     from tracker.sky.earth import earth_orientation, load_ephemeris
     from tracker.sky.stars import load_catalogue
     from tracker.timeutil import iso_ns, utc_ns
@@ -342,12 +373,13 @@ def _plan_sightings(args, config):
                           "mask): give a time in the night")
     stars, time_ns, legs, r, q, blocks = plan_sightings(model, hexapod, station, earth, first, args.sightings,
                                                         args.dwell_s, args.sigma_arcsec * ARCSEC, visible,
-                                                        catalogue, ephemeris)
+                                                        catalogue, ephemeris, slew=grid_slew(args.rate))
     alpha, beta = angles_from_direction(q[:, :, 2])
     lines = [f"# tracker calibrate plan --sightings {args.sightings}: star sightings of {config.described_source()} "
              f"at {station.name}",
              f"# hold each pose {args.dwell_s:g} s from utc, the star (HR number; name for reading) near the "
              "boresight; alpha, beta of the platform (base frame)",
+             f"# {station_line(station)}",
              "utc,t_s,l1_mm,l2_mm,l3_mm,l4_mm,l5_mm,l6_mm,star,name,alpha_deg,beta_deg"]
     for k in range(len(stars)):
         name = catalogue.name[stars[k]].replace(",", " ")
@@ -380,7 +412,7 @@ def _plan_sightings(args, config):
 def run_simulate(args, out):
     import numpy as np
 
-    from tracker.calibrate.measurements import PoseRows, format_poses, format_sightings
+    from tracker.calibrate.measurements import PoseRows, format_poses, format_sightings, station_line
     from tracker.calibrate.simulate import (
         configured_truth,
         drawn_truth,
@@ -399,12 +431,13 @@ def run_simulate(args, out):
     check_output(args.out, inputs=inputs)
     if args.truth_out:
         check_output(args.truth_out, inputs=inputs + [args.out])
-    schedule = read_rows(args.schedule, schedule=True)
+    schedule = read_rows(args.schedule, schedule=True, station=config.station)
     model = platform_model(config)
     rng = np.random.default_rng(args.seed)
     if args.truth_config:
         truth_config = load_config(args.truth_config)
-        truth = configured_truth(model, truth_config.geometry, truth_config.station.base_from_enu().T)
+        truth = configured_truth(model, truth_config.geometry, truth_config.station.base_from_enu().T,
+                                 truth_config.calibration.camera_roll_angle_rad)
         truth_source = str(args.truth_config)
     else:
         truth = drawn_truth(model, config.hexapod, rng)
@@ -429,7 +462,8 @@ def run_simulate(args, out):
         measured = sighting_rows(schedule, offsets, np.full(len(schedule), args.sigma_arcsec * ARCSEC), args.out)
         comments = [f"tracker calibrate simulate: {measured.kind} of a true platform {truth_source}",
                     f"schedule {args.schedule}; camera noise 1 sigma {args.sigma_arcsec:g} arcsec"
-                    + ("" if what == "stars" else f", and the orbit term of {what}")]
+                    + ("" if what == "stars" else f", and the orbit term of {what}"),
+                    station_line(config.station)]
         text = format_sightings(measured, comments)
     write_output(args.out, text, inputs=inputs)
     if args.truth_out:
