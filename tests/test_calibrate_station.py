@@ -114,3 +114,32 @@ def test_the_station_comment_reads_back_to_a_centimetre(latitude, longitude, hei
 def test_a_malformed_station_comment_is_one_error_naming_file_and_line(comment, message):
     with pytest.raises(MeasurementError, match=message):
         recorded_station(comment + "\nutc\n", "s.csv")
+
+
+def test_no_calibrate_output_replaces_a_file_its_config_names(tmp_path, capsys):
+    """calibrate plan --csv, simulate --out, fit --out and --plot wrote over the config's finals_file or tle_file
+    (exit 0): only --config itself was counted as an input."""
+    from pathlib import Path
+
+    from helpers import run
+
+    root = Path(__file__).resolve().parents[1]
+    tle = tmp_path / "s.tle"
+    tle.write_text((root / "data" / "cubesat-350km.tle").read_text())
+    config = tmp_path / "c.toml"
+    config.write_text(f'[orbit]\ntle_file = "{tle}"\n')
+    before = tle.read_bytes()
+    plan = ["calibrate", "plan", "--config", str(config), "--sightings", "6", "--start", "2026-12-14T04:00:00Z"]
+    status, _, err = run(capsys, *plan, "--csv", str(tle))
+    assert status == 2 and "orbit.tle_file" in err and tle.read_bytes() == before, err
+    schedule, measured = tmp_path / "plan.csv", tmp_path / "m.csv"
+    assert run(capsys, *plan, "--csv", str(schedule))[0] == 0
+    status, _, err = run(capsys, "calibrate", "simulate", "--config", str(config), "--schedule", str(schedule),
+                         "--out", str(tle))
+    assert status == 2 and "orbit.tle_file" in err and tle.read_bytes() == before, err
+    assert run(capsys, "calibrate", "simulate", "--config", str(config), "--schedule", str(schedule),
+               "--out", str(measured))[0] == 0
+    for option in ("--out", "--plot"):
+        target = ["--out", str(tle)] if option == "--out" else ["--out", str(tmp_path / "f.toml"), "--plot", str(tle)]
+        status, _, err = run(capsys, "calibrate", "fit", "--config", str(config), str(measured), *target)
+        assert status == 2 and "orbit.tle_file" in err and tle.read_bytes() == before, (option, err)

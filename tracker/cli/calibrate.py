@@ -236,6 +236,17 @@ def with_parameters(config, model, theta, calibration=None, source="tracker cali
     return config.overridden(source, geometry=state.geometry, station=station, calibration=calibration)
 
 
+def command_files(args, config, *more):
+    """Every file the command reads (its options', its configuration's ``finals_file``, ``tle_file``,
+    ``oem_file``, the shipped ones) and ``more``: what no output of it may replace."""
+    from tracker.cli.common import command_inputs
+
+    inputs = command_inputs(args, config)
+    for path in more:
+        inputs.add(path)
+    return inputs
+
+
 # --- plan ----------------------------------------------------------------------------------------------------
 
 
@@ -247,7 +258,7 @@ def run_plan(args, out):
     positive(args.rate, "--rate")
     for path in (args.csv, args.out):
         if path:
-            check_output(path, inputs=[args.config])
+            check_output(path, inputs=command_files(args, config))
     if args.csv and args.out and args.csv == args.out:
         raise ConfigError("--csv and --out: give two different files")
     document, schedule = (_plan_poses if args.poses is not None else _plan_sightings)(args, config)
@@ -255,7 +266,7 @@ def run_plan(args, out):
         from tracker.record.schedule import write_schedule
 
         document["recording"] = write_schedule(args.out, schedule, config.hexapod, config, args.rate,
-                                               inputs=[args.config])
+                                               inputs=command_files(args, config))
     from tracker.cli.render import dumps
 
     text = document.pop("text")
@@ -322,7 +333,7 @@ def _plan_poses(args, config):
                 f"hold each pose {args.dwell_s:g} s from utc (t_s: from the first); legs in mm, the pose of the "
                 "platform centre in the base frame, R = Rz(w) Ry(v) Rx(u)"]
     write_output(args.csv, format_poses(rows, comments, measured=False, t_s=(time_ns - time_ns[0]) / 1e9),
-                 inputs=[args.config])
+                 inputs=command_files(args, config))
     singular = np.linalg.svd(geometric, compute_uv=False)
     duration = (time_ns[-1] - time_ns[0]) / 1e9 + args.dwell_s
     document = {"kind": "laser-tracker poses", "poses": int(len(chosen)), "csv": args.csv,
@@ -386,7 +397,7 @@ def _plan_sightings(args, config):
         lines.append(",".join([iso_ns(time_ns[k], 3), f"{(time_ns[k] - time_ns[0]) / 1e9:.3f}",
                                *(f"{v:.6f}" for v in legs[k] * 1e3), f"HR {catalogue.number[stars[k]]}", name,
                                f"{math.degrees(alpha[k]):.6f}", f"{math.degrees(beta[k]):.6f}"]))
-    write_output(args.csv, "\n".join(lines) + "\n", inputs=[args.config])
+    write_output(args.csv, "\n".join(lines) + "\n", inputs=command_files(args, config))
     a = blocks.reshape(-1, blocks.shape[2])
     singular = np.linalg.svd(a, compute_uv=False)
     seen = singular[singular >= 1.0]
@@ -427,10 +438,10 @@ def run_simulate(args, out):
     config = load(args)
     positive(args.sigma_mm, "--sigma-mm")
     positive(args.sigma_deg, "--sigma-deg")
-    inputs = [args.config, args.schedule, args.truth_config]
+    inputs = command_files(args, config, args.schedule, args.truth_config)
     check_output(args.out, inputs=inputs)
     if args.truth_out:
-        check_output(args.truth_out, inputs=inputs + [args.out])
+        check_output(args.truth_out, inputs=command_files(args, config, args.schedule, args.truth_config, args.out))
     schedule = read_rows(args.schedule, schedule=True, station=config.station)
     model = platform_model(config)
     rng = np.random.default_rng(args.seed)

@@ -1,7 +1,7 @@
 """``tracker calibrate fit`` and ``check``: the fit, the calibrated configuration, and their reports (text,
 ``--json``, ``--plot``)."""
 
-from tracker.cli.calibrate import positive, problem_of, read_rows, with_parameters
+from tracker.cli.calibrate import command_files, positive, problem_of, read_rows, with_parameters
 from tracker.cli.common import load, warn
 
 #: what each kind of measurement cannot identify, whatever the schedule (its geometry: the fit's numbers say how
@@ -55,10 +55,10 @@ def run_fit(args, out):
 
     config = load(args)
     positive(args.outlier_sigma, "--outlier-sigma")
-    inputs = [args.config, args.measurements, getattr(args, "tle", None), getattr(args, "oem", None)]
+    inputs = command_files(args, config, args.measurements)
     check_output(args.out, inputs=inputs)
     if args.plot:
-        check_output(args.plot, inputs=inputs + [args.out])
+        check_output(args.plot, inputs=command_files(args, config, args.measurements, args.out))
     rows = read_rows(args.measurements, station=config.station)
     model, problem, note = problem_of(config, rows, args)
     try:
@@ -120,7 +120,8 @@ def run_fit(args, out):
     if args.plot:
         from tracker.cli.plots import calibration_figure
 
-        calibration_figure(args.plot, problem, result, rows.kind, inputs=inputs + [args.out])
+        calibration_figure(args.plot, problem, result, rows.kind,
+                           inputs=command_files(args, config, args.measurements, args.out))
     write_output(args.out, "\n".join(header) + "\n" + calibrated.to_toml(), inputs=inputs)
     if args.json:
         print(dumps(document), file=out)
