@@ -52,3 +52,7 @@ _.meta_end_line
 STATUS_INFO  # Foxglove's status levels, one of three
 PARAMETERS  # the order of the sensitivity columns, documented
 OrbitSource  # a typing.Protocol: documentation of what a target provides
+
+# [acquisition] settings read by the closed loop (tracker track --corrections, issue 16's `loop` part)
+_.lost_after_s
+_.max_offset_age_s

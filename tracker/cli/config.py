@@ -27,6 +27,7 @@ from tracker.hexapod.envelopes import ErrorBudget
 from tracker.hexapod.geometry import PlatformGeometry
 from tracker.hexapod.limits import Limits
 from tracker.hexapod.platform import ActuatorSettings, Hexapod
+from tracker.plan.acquisition import AcquisitionSettings
 from tracker.plan.trajectory import PlanSettings
 from tracker.settings import REQUIRED, default_of, specs, to_table
 from tracker.shipped import shipped_file
@@ -57,6 +58,7 @@ TABLES = {
     "limits": {"limits": Limits},
     "pointing": {"pointing": PointingSettings},
     "plan": {"plan": PlanSettings},
+    "acquisition": {"acquisition": AcquisitionSettings},
     "design": {"design": DesignSettings},
 }
 #: old table name -> new one
@@ -83,6 +85,7 @@ class Config:
     limits: Limits = field(default_factory=Limits)
     pointing: PointingSettings = field(default_factory=PointingSettings)
     plan: PlanSettings = field(default_factory=PlanSettings)
+    acquisition: AcquisitionSettings = field(default_factory=AcquisitionSettings)
     design: DesignSettings = field(default_factory=DesignSettings)
     warnings: tuple = ()  # deprecations met while reading, one line each
     overrides: tuple = ()  # command-line overrides applied, e.g. "--rate 1000"

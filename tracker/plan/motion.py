@@ -43,10 +43,11 @@ class Phase(enum.Enum):
     APPROACH = "approach"
     TRACK = "track"
     RETURN = "return"
+    ACQUIRE = "acquire"  # the first samples of the tracked window, scanning for the target (tracker.plan.scan)
 
 
-#: integer codes of the phases, in a fixed order (array storage)
-PHASES = (Phase.PARK, Phase.APPROACH, Phase.TRACK, Phase.RETURN)
+#: integer codes of the phases, in a fixed order (array storage; a new phase is added at the end)
+PHASES = (Phase.PARK, Phase.APPROACH, Phase.TRACK, Phase.RETURN, Phase.ACQUIRE)
 
 
 def quintic_coefficients(duration_s, start, end):
