@@ -45,6 +45,9 @@ def add_plan_options(parser):
                         "trackable one after --start")
     parser.add_argument("--days", metavar="N", type=float, default=1.0, help="window for --pass (default 1)")
     parser.add_argument("--rate", metavar="HZ", type=float, help="trajectory samples per second (default plan.rate_hz)")
+    parser.add_argument("--acquire", action=argparse.BooleanOptionalAction, default=None,
+                        help="start tracking with an acquire phase: a scan of the orbit's uncertainty region "
+                        "(default: acquisition.enabled)")
     parser.add_argument("--orbit-uncertainty", choices=["model", "history"],
                         help="the orbit term of the pointing budget: the [orbit_uncertainty] model, or a fit of the "
                         "element file's own history of the satellite (at least 3 epochs); default: "
@@ -62,6 +65,9 @@ def configured(args):
         except SettingError as exc:
             raise ConfigError(f"--rate: {exc.rule}") from None
         config = config.overridden(f"--rate {args.rate:g}", plan=settings)
+    if getattr(args, "acquire", None) is not None and args.acquire != config.acquisition.enabled:
+        config = config.overridden("--acquire" if args.acquire else "--no-acquire",
+                                   acquisition=replace(config.acquisition, enabled=args.acquire))
     return config
 
 
@@ -112,7 +118,8 @@ def make_plan(chosen, progress, interpolate=True):
     config, observation = chosen.config, chosen.observation
     hexapod = config.hexapod
     plan = plan_pass(observation, chosen.pass_, hexapod, config.pointing, config.plan, interpolate=interpolate,
-                     progress=progress, orbit_model=chosen.orbit_model, orbit_source=chosen.orbit_source)
+                     progress=progress, orbit_model=chosen.orbit_model, orbit_source=chosen.orbit_source,
+                     acquisition=config.acquisition)
     summary = summarize(plan, hexapod, config.station, chosen.element_set, chosen.pass_notes, earth=observation.earth)
     inputs = RecordingInputs(hexapod=hexapod, station=config.station, plan_settings=config.plan,
                              pointing_settings=config.pointing, element_set=chosen.element_set,
@@ -123,6 +130,7 @@ def make_plan(chosen, progress, interpolate=True):
 
 def run(args, out):
     from tracker.cli.render import dumps, plan_text
+    from tracker.cli.render_acquisition import with_acquisition
     from tracker.record.writer import write_plan
 
     chosen = choose(args, args.out)
@@ -141,7 +149,8 @@ def run(args, out):
         document["output"] = {"path": str(args.out), "bytes": size, "messages": counts}
         print(dumps(document), file=out)
     else:
-        print(plan_text(summary, config.limits.beta_max_rad, config.station, args.out, size, counts), file=out)
+        print(with_acquisition(plan_text(summary, config.limits.beta_max_rad, config.station, args.out, size, counts),
+                               summary), file=out)
     status = 0
     if (args.strict or args.strict_budget) and summary["violation_count"]:
         option = "--strict-budget" if args.strict_budget else "--strict"

@@ -140,3 +140,105 @@ def sky_offsets(direction_enu, along, cross, s_enu):
     ``direction_enu`` in its sky frame: ``(atan2(s . a, s . d), atan2(s . c, s . d))``."""
     z = np.sum(s_enu * direction_enu, axis=1)
     return np.stack([np.arctan2(np.sum(s_enu * along, axis=1), z), np.arctan2(np.sum(s_enu * cross, axis=1), z)], 1)
+
+
+# --- the open-loop uncertainty on the sky --------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SkyUncertainty:
+    """The orbit's position error projected on the sky frame of the commanded direction, per sample.
+
+    ``projection`` ``(N, 2, 3)`` (rad/m) turns a satellite position error in its RTN frame (radial,
+    along-track, cross-track) into the offset (along, cross) it makes on the sky: ``[a; c] (I - u u^T) / rho
+    M^T``, ``u`` the line of sight, ``rho`` the range, ``M`` the inertial-to-RTN rotation
+    (:func:`tracker.sky.uncertainty.rtn_basis`); ``orbit_covariance_rad2`` ``(N, 2, 2)`` is the orbit's 1-sigma
+    covariance there (``P C_rtn P^T``); ``along``, ``cross`` ``(N, 3)`` the sky frame (ENU); ``age_days``
+    ``(N,)`` the element set's.
+    """
+
+    projection: np.ndarray
+    orbit_covariance_rad2: np.ndarray
+    along: np.ndarray
+    cross: np.ndarray
+    age_days: np.ndarray
+
+
+def sky_uncertainty(line_of_sight, commanded_enu, station, orbit_model, epoch_offset_days):
+    """Return the :class:`SkyUncertainty` of samples of a :class:`~tracker.sky.orbit.LineOfSight` whose commanded
+    directions are ``commanded_enu`` ``(N, 3)``. ``orbit_model``: an
+    :class:`~tracker.sky.uncertainty.OrbitUncertaintyModel` (diagonal RTN errors at the element set's age) or an
+    ephemeris's covariance (``covariance_rtn_m2(age)``), as the pointing budget takes them
+    (:func:`tracker.plan.budget.sky_terms`; the same frames)."""
+    from tracker.plan.budget import inertial_state
+    from tracker.sky.uncertainty import rtn_basis, sigma_rtn_m
+
+    g = line_of_sight
+    sat_enu, sat_velocity, station_enu, _ = inertial_state(g, station)
+    los = sat_enu - station_enu
+    rho = np.linalg.norm(los, axis=1)
+    u = los / rho[:, None]
+    rate = line_of_sight_rate(g.position_enu_m, g.velocity_enu_m_s)
+    along, cross = sky_frame(commanded_enu, rate)
+    frame = np.stack([along, cross], axis=1)  # (N, 2, 3)
+    across = frame - np.einsum("nki,ni->nk", frame, u)[:, :, None] * u[:, None, :]  # [a; c] (I - u u^T)
+    projection = across @ np.swapaxes(rtn_basis(sat_enu, sat_velocity), 1, 2) / rho[:, None, None]
+    age = epoch_offset_days + g.offset_s / 86400.0
+    if hasattr(orbit_model, "covariance_rtn_m2"):
+        covariance_rtn = orbit_model.covariance_rtn_m2(age)
+    else:
+        sigma = sigma_rtn_m(orbit_model, age)
+        covariance_rtn = sigma[:, :, None] * np.eye(3)[None] * sigma[:, None, :]
+    covariance = projection @ covariance_rtn @ np.swapaxes(projection, 1, 2)
+    return SkyUncertainty(projection=projection, orbit_covariance_rad2=covariance, along=along, cross=cross,
+                          age_days=age)
+
+
+def region_semi_axes_rad(orbit_covariance_rad2, earth_orientation_rad, geometry_rad, k_sigma):
+    """Return ``(major, minor, orientation)`` ``(N,)`` each of the open-loop region: the k-sigma ellipse of the
+    orbit's sky covariance ``(N, 2, 2)`` with the Earth-orientation 1 sigma ``(N,)`` added on both axes (in
+    quadrature), both semi-axes widened by the platform-geometry worst case ``(N,)`` (a bound, not a
+    statistic: added, as the budget adds it). Radians; the orientation of the major axis from along-track."""
+    c = np.asarray(orbit_covariance_rad2, dtype=float)
+    e2 = np.asarray(earth_orientation_rad, dtype=float) ** 2
+    p, q, s = c[:, 0, 0] + e2, 0.5 * (c[:, 0, 1] + c[:, 1, 0]), c[:, 1, 1] + e2
+    half_trace, half_gap = 0.5 * (p + s), np.hypot(0.5 * (p - s), q)
+    major = np.sqrt(np.maximum(half_trace + half_gap, 0.0))
+    minor = np.sqrt(np.maximum(half_trace - half_gap, 0.0))
+    return (k_sigma * major + geometry_rad, k_sigma * minor + geometry_rad, 0.5 * np.arctan2(2.0 * q, p - s))
+
+
+def max_element_set_age_days(model, projection, earth_orientation_rad, geometry_rad, settings, high_days=60.0):
+    """Return the largest element-set age (days) at which the open-loop region's semi-major axis fits half the
+    field of view at one sample (``projection`` ``(2, 3)``, the Earth-orientation 1 sigma and the geometry
+    worst case there): the orbit model inverted by bisection (its errors grow with the age). 0 when not even a
+    fresh element set fits; ``high_days`` when every age up to it does."""
+    from tracker.sky.uncertainty import sigma_rtn_m
+
+    half = settings.fov_rad / 2.0
+
+    def semi_major(age):
+        sigma = sigma_rtn_m(model, np.atleast_1d(age))
+        cov = projection[None] @ (sigma[:, :, None] * np.eye(3)[None] * sigma[:, None, :]) @ projection.T[None]
+        return region_semi_axes_rad(cov, np.full(len(cov), earth_orientation_rad), geometry_rad, settings.k_sigma)[0]
+
+    if semi_major(0.0)[0] > half:
+        return 0.0
+    if semi_major(high_days)[0] <= half:
+        return high_days
+    low, high = 0.0, high_days
+    for _ in range(60):
+        middle = 0.5 * (low + high)
+        low, high = (middle, high) if semi_major(middle)[0] <= half else (low, middle)
+    return low
+
+
+def max_ephemeris_sigma_m(projection, earth_orientation_rad, geometry_rad, settings):
+    """Return the largest 1 sigma per axis (m; radial, along-track and cross-track alike, as
+    ``orbit_uncertainty.ephemeris_sigma_m``) of an ephemeris for which the open-loop region's semi-major axis
+    fits half the field of view at one sample; 0 when none does. In closed form: with ``C = s^2 P P^T``,
+    ``k sqrt(s^2 l + e^2) + g <= fov / 2``, ``l`` the largest eigenvalue of ``P P^T``."""
+    room = (settings.fov_rad / 2.0 - geometry_rad) / settings.k_sigma
+    if room <= earth_orientation_rad:
+        return 0.0
+    largest = float(np.linalg.eigvalsh(projection @ projection.T)[-1])
+    return math.sqrt((room ** 2 - earth_orientation_rad ** 2) / largest)

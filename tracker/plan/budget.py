@@ -57,6 +57,7 @@ class PointingBudget:
     element_set_age_days: np.ndarray  # (N,)
     ut1_sigma_s: np.ndarray  # (N,)
     earth_orientation_ut1_rad: np.ndarray  # (N,) the UT1 part of earth_orientation
+    angular_rate_rad_s: np.ndarray  # (N,) how fast the line of sight moves on the sky (the tracking verdict's latency)
     budget_rad: float  # eq. (23)
     orbit_source: str  # where the orbit term's model came from
     earth_orientation_status: str  # measured / predicted / extrapolated / unknown: the worst over the samples
@@ -137,9 +138,8 @@ def sky_terms(line_of_sight, pointing_, station, pointing_settings, orbit_model,
     (an orthonormal basis; the RTN frame and the projection do not depend on which one), with the
     satellite's inertial velocity ``v_rel + omega x r_station``.
     """
-    from tracker.sky.orbit import EARTH_ANGULAR_VELOCITY_RAD_S
+    from tracker.plan.acquisition import line_of_sight_rate
     from tracker.sky.pointing import refraction_uncertainty_rad
-    from tracker.sky.station import itrs_from_geodetic_m
     from tracker.sky.uncertainty import (
         earth_orientation_uncertainty,
         line_of_sight_uncertainty,
@@ -148,13 +148,8 @@ def sky_terms(line_of_sight, pointing_, station, pointing_settings, orbit_model,
     )
 
     g, p = line_of_sight, pointing_
-    enu_from_itrs = station.enu_from_itrs()
-    station_itrs = itrs_from_geodetic_m(station.latitude_deg, station.longitude_deg, station.height_m)
-    station_enu = enu_from_itrs @ station_itrs
-    sat_enu = g.satellite_itrs_m @ enu_from_itrs.T
-    station_velocity_enu = enu_from_itrs @ np.cross([0.0, 0.0, EARTH_ANGULAR_VELOCITY_RAD_S], station_itrs)
+    sat_enu, sat_velocity, station_enu, station_itrs = inertial_state(g, station)
     age = epoch_offset_days + g.offset_s / 86400.0
-    sat_velocity = g.relative_velocity_m_s + station_velocity_enu
     if hasattr(orbit_model, "covariance_rtn_m2"):  # an ephemeris's covariance
         covariance = orbit_model.covariance_rtn_m2(age)
         sigma = np.sqrt(np.maximum(np.diagonal(covariance, axis1=1, axis2=2), 0.0))
@@ -173,7 +168,24 @@ def sky_terms(line_of_sight, pointing_, station, pointing_settings, orbit_model,
         "earth_orientation_rad": eop_rad, "earth_orientation_ut1_rad": ut1_rad, "ut1_sigma_s": ut1_sigma,
         "refraction_rad": refraction,
         "point_ahead_model_rad": np.abs(p.point_ahead_rad - p.point_ahead_exact_rad),
+        "angular_rate_rad_s": np.linalg.norm(line_of_sight_rate(g.position_enu_m, g.velocity_enu_m_s), axis=1),
     }
+
+
+def inertial_state(line_of_sight, station):
+    """Return ``(sat_enu, sat_velocity, station_enu, station_itrs)``: the satellite's geocentric position and
+    inertial velocity and the station's geocentric position, on the station's ENU axes at each instant (taken
+    as the inertial axes of that instant), ``(N, 3)``, ``(N, 3)``, ``(3,)`` m and m/s; and the station in ITRS.
+    The satellite's inertial velocity is ``v_rel + omega x r_station``.
+    """
+    from tracker.sky.orbit import EARTH_ANGULAR_VELOCITY_RAD_S
+    from tracker.sky.station import itrs_from_geodetic_m
+
+    enu_from_itrs = station.enu_from_itrs()
+    station_itrs = itrs_from_geodetic_m(station.latitude_deg, station.longitude_deg, station.height_m)
+    station_velocity_enu = enu_from_itrs @ np.cross([0.0, 0.0, EARTH_ANGULAR_VELOCITY_RAD_S], station_itrs)
+    return (line_of_sight.satellite_itrs_m @ enu_from_itrs.T, line_of_sight.relative_velocity_m_s
+            + station_velocity_enu, enu_from_itrs @ station_itrs, station_itrs)
 
 
 def _iso(ns):

@@ -56,6 +56,7 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
     ``earth``: the :class:`~tracker.sky.earth.EarthOrientation` used, for ``earth_orientation``.
     """
     from tracker.plan.budget import summarize_budget
+    from tracker.plan.verdicts import acquisition_summary
 
     t, p = plan.trajectory, plan.pass_
     limits = hexapod.limits
@@ -102,6 +103,9 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
         warnings.append(f"the approach from park could not start before rise: tracking starts "
                         f"{motion.track_skipped / plan.rate_hz:.2f} s after the window opens "
                         "(plan.approach_before_rise = true lets it start earlier)")
+    acquisition = acquisition_summary(plan, hexapod.actuator_tolerance_m)
+    if acquisition is not None and acquisition["settings"]["enabled"] and plan.acquisition.reason:
+        warnings.append(f"acquisition.enabled asks for a scan, and none is laid: {plan.acquisition.reason}")
     sun_min = float(np.degrees(t.sun_separation_rad[track].min()))
     pass_record = p.record()
     del pass_record["min_sun_separation_deg"]  # rise to set: kept under its longer name, not to be confused
@@ -150,6 +154,7 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
                        for v in plan.violations],
         "violation_count": sum(1 for v in plan.violations if v.kind != "SUN"),
         "pointing_budget": budget,
+        "acquisition": acquisition,
         "earth_orientation": eop,
         "warnings": warnings,
         "interpolation": plan.interpolation,

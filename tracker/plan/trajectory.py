@@ -158,6 +158,7 @@ class Plan:
     interpolation: str
     budget: object = None  # tracker.plan.budget.PointingBudget, aligned with the trajectory's tracked samples
     motion: object = None  # tracker.plan.motion.Timeline: the approach and the return
+    acquisition: object = None  # tracker.plan.scanplan.AcquirePlan: the open-loop region, the scan (the acquire phase)
 
 
 def _derivatives(values, rate_hz):
@@ -227,7 +228,7 @@ def platform_angles(pointing_, station, reference_alpha_rad=None):
 
 
 def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rate_hz=None, interpolate=True,
-              progress=None, orbit_model=None, orbit_source=None):
+              progress=None, orbit_model=None, orbit_source=None, acquisition=None):
     """Return the :class:`Plan` of a pass: the trajectory from rise to set (park, approach, the tracked window,
     return, park: :mod:`tracker.plan.motion`), the pass track, and the pointing budget of every tracked sample
     (:mod:`tracker.plan.budget`).
@@ -236,6 +237,9 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     sample (the reference route; slow). ``progress(fraction)`` is called as the work advances.
     ``orbit_model`` (:class:`~tracker.sky.uncertainty.OrbitUncertaintyModel`, default
     :data:`~tracker.sky.uncertainty.DEFAULT_MODEL`) gives the orbit term; ``orbit_source`` names it.
+    ``acquisition`` (:class:`~tracker.plan.acquisition.AcquisitionSettings`): the open-loop region at the start
+    of tracking and the scan that searches it (:mod:`tracker.plan.scanplan`), laid as the ``acquire`` phase
+    when its ``enabled``; None: neither.
     """
     from tracker.sky.earth import Status, mjd_of
     from tracker.sky.uncertainty import DEFAULT_MODEL
@@ -285,12 +289,22 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     line = timeline(track_index, alpha_t, beta_t, rise_index, set_index, rate_hz, hexapod,
                     plan_settings.park_alpha_rad, plan_settings.approach_before_rise)
     skipped = line.track_skipped
+    position = np.asarray(hexapod.geometry.home_position_m, dtype=float)
+    acquire = None
+    if acquisition is not None:
+        acquire, line = _acquire(acquisition, observation, origin, coarse, interpolate, offsets, time_ns, alpha_t,
+                                 beta_t, line, sky_parts, hexapod, position, pointing_settings, orbit_model,
+                                 epoch_offset_days, rate_hz)
     alpha, beta, phase = line.alpha_rad, line.beta_rad, line.phase
     offsets_all = line.index / rate_hz
     time_all = utc_ns(origin) + np.rint(line.index * (1e9 / rate_hz)).astype(np.int64)
-    sun_sep = _boresight_sun_separation(observation, origin, coarse, offsets_all, alpha, beta, station, interpolate)
+    boresight_sun = _boresight_sun_separation(observation, origin, coarse, offsets_all, alpha, beta, station,
+                                              interpolate)
+    sun_sep = boresight_sun.copy()
     sun_sep[line.track] = sun_t[skipped:]  # the commanded direction itself while tracking
-    position = np.asarray(hexapod.geometry.home_position_m, dtype=float)
+    if acquire is not None and acquire.planned:  # the scanned boresight while scanning
+        scanned = slice(acquire.start, acquire.start + acquire.samples)
+        sun_sep[scanned] = boresight_sun[scanned]
     work, inverse = distinct_poses(alpha, beta)
     work_alpha, work_beta = alpha[work], beta[work]
     n = len(work)
@@ -349,14 +363,37 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     track = _pass_track(observation, origin, coarse, track_offsets, track_ns, pointing_settings,
                         time_all[line.track])
     violations = find_violations(trajectory, limits)
-    events = _events(pass_, trajectory, violations, station, line)
+    events = _events(pass_, trajectory, violations, station, line, acquire)
     if progress:
         progress(1.0)
     method = INTERPOLATION_METHOD.format(step=step) if interpolate else "Skyfield at every sample"
     return Plan(pass_=pass_, origin_utc=origin, rate_hz=rate_hz, convention=hexapod.convention,
                 trajectory=trajectory, track=track, events=events, violations=violations,
                 orientation_budget_rad=hexapod.budget.orientation_rad, interpolation=method, budget=budget,
-                motion=line)
+                motion=line, acquisition=acquire)
+
+
+def _acquire(settings, observation, origin, coarse, interpolate, offsets, time_ns, alpha_t, beta_t, line, sky_parts,
+             hexapod, position, pointing_settings, orbit_model, epoch_offset_days, rate_hz):
+    """``(AcquirePlan, timeline)``: the acquisition at the start of tracking (:mod:`tracker.plan.scanplan`) and the
+    timeline with its acquire phase (unchanged when no scan is laid)."""
+    from tracker.plan.scanplan import ScanWindow, plan_acquisition, with_acquire_phase
+
+    def sky_at(index):
+        g = (interpolate_line_of_sight(coarse, offsets[index]) if interpolate
+             else sample_line_of_sight(observation, origin, offsets[index]))
+        return g, pointing(g, observation.station, pointing_settings)
+
+    def geometry_at(alpha, beta):  # the pointing budget's platform-geometry term, as the pose work computes it
+        return _pose_chunk(alpha, beta, position, hexapod)[5]
+
+    eop = np.concatenate([part["earth_orientation_rad"] for part in sky_parts])[line.track_skipped:]
+    window = ScanWindow(rate_hz=rate_hz, hexapod=hexapod, station=observation.station, orbit_model=orbit_model,
+                        epoch_offset_days=epoch_offset_days, alpha_rad=alpha_t, beta_rad=beta_t, time_ns=time_ns,
+                        entry=line.track_skipped, timeline=line, sky_at=sky_at, geometry_at=geometry_at,
+                        earth_orientation_rad=eop)
+    acquire, angles = plan_acquisition(settings, window)
+    return acquire, (line if angles is None else with_acquire_phase(line, acquire, angles))
 
 
 def _boresight_sun_separation(observation, origin, coarse, offsets, alpha, beta, station, interpolate):
@@ -384,7 +421,7 @@ def _pass_track(observation, origin, coarse, offsets, time_ns, pointing_settings
                      satellite_longitude_deg=lon, satellite_height_m=height)
 
 
-def _events(pass_, trajectory, violations, station, line):
+def _events(pass_, trajectory, violations, station, line, acquire=None):
     t = trajectory.time_ns
     first, last = line.track.start, line.track.stop - 1
     approach_ns = int(t[first]) - round(line.approach_s * 1e9)
@@ -399,6 +436,16 @@ def _events(pass_, trajectory, violations, station, line):
         Event(int(t[last]) + round(line.return_s * 1e9), "INFO", f"parked ({line.return_s:.2f} s of return)"),
         Event(utc_ns(pass_.set_utc), "INFO", f"set below {station.elevation_mask_deg:g} deg"),
     ]
+    if acquire is not None and acquire.planned:
+        scan, region = acquire.scan, acquire.scan.ellipse
+        coverage, p_detect = acquire.coverage.coverage[-1], acquire.coverage.p_detect[-1]
+        events.append(Event(int(t[acquire.start]), "INFO", (
+            f"acquire: {scan.pattern.value} scan of the {region.k_sigma:g}-sigma region "
+            f"{2e3 * region.semi_major_rad:.2f} x {2e3 * region.semi_minor_rad:.2f} mrad starts "
+            f"({scan.duration_s:.2f} s)")))
+        events.append(Event(int(t[acquire.start + acquire.samples - 1]), "INFO", (
+            f"acquire: scan ends, back on the prediction (covered {100 * coverage:.1f} % of the region, "
+            f"P(detect) {p_detect:.4f})")))
     for v in violations:
         level = "WARNING" if v.kind == "SUN" else "ERROR"
         unit = f" {v.unit}" if v.unit else ""

@@ -15,11 +15,13 @@ topic                   schema                      messages
 /satellite/location     foxglove.LocationFix        geometry_rate_hz, rise to set
 /station/location       foxglove.LocationFix        one, at rise
 /events                 foxglove.Log                one per event
+/acquisition/scan       tracker.AcquisitionScan     one per sample of the acquire phase (a plan with a scan)
 ======================  ==========================  ===================================================
 """
 
 from dataclasses import dataclass
 import json
+import math
 
 import numpy as np
 
@@ -60,7 +62,8 @@ LEGS = Layout([
 LEGS_DOC = {
     "t_s": "seconds since the first sample (rise, parked)",
     "phase": "what the platform does: park (holding the park pose), approach (to the tracked window's entry pose), "
-             "track (the tracked window), return (to park)",
+             "acquire (the tracked window's first samples, scanning for the target), track (the tracked window), "
+             "return (to park)",
     "length_mm": "commanded leg lengths c_i, leg 1 first (eqs. 10-11)",
     "velocity_mm_s": "leg length rates",
     "acceleration_mm_s2": "leg length accelerations",
@@ -181,6 +184,40 @@ BUDGET_DOC = {
     "orbit_source": "where the orbit term's model came from",
     "earth_orientation": "how UT1 and the pole are known over the pass: measured, predicted, extrapolated",
     "statistics": "how the terms combine",
+}
+
+
+SCAN = Layout([
+    Field("t_s", decimals=6),
+    Field("scan_t_s", decimals=6),
+    Field("offset_along_urad", decimals=3),
+    Field("offset_cross_urad", decimals=3),
+    Field("centre_azimuth_deg", decimals=7),
+    Field("centre_elevation_deg", decimals=7),
+    Field("boresight_azimuth_deg", decimals=7),
+    Field("boresight_elevation_deg", decimals=7),
+    Field("along_track_enu", size=3, decimals=9),
+    Field("cross_track_enu", size=3, decimals=9),
+    Field("coverage", decimals=6),
+    Field("p_detect", decimals=6),
+])
+SCAN_DOC = {
+    "t_s": "seconds since the first sample (rise, parked)",
+    "scan_t_s": "seconds since the scan started",
+    "offset_along_urad": "the scan's offset from the predicted direction along-track (atan2(s.a, s.d))",
+    "offset_cross_urad": "its offset cross-track (atan2(s.c, s.d)), c = d x a",
+    "centre_azimuth_deg": "the scan's centre: the predicted commanded direction (ENU azimuth, from north to east)",
+    "centre_elevation_deg": "its elevation",
+    "boresight_azimuth_deg": "the direction commanded while scanning: the centre turned by the offset",
+    "boresight_elevation_deg": "its elevation",
+    "along_track_enu": "a: the unit vector of the predicted track's motion across the line of sight (ENU)",
+    "cross_track_enu": "c = d x a (ENU)",
+    "coverage": "fraction of the k-sigma region seen by the camera's frames so far",
+    "p_detect": "probability that a frame so far has seen the target (the Gaussian of the region)",
+    "pattern": "spiral or raster", "k_sigma": "the region is the k-sigma ellipse",
+    "fov_mrad": "the camera's full field of view", "semi_major_mrad": "the region's semi-major axis",
+    "semi_minor_mrad": "its semi-minor axis",
+    "orientation_deg": "the major axis from along-track towards cross-track", "duration_s": "the scan's duration",
 }
 
 
@@ -390,4 +427,41 @@ def plan_channels(plan, hexapod, station, plan_settings):
         Channel("/station/location", "foxglove.LocationFix", foxglove.foxglove_schema("foxglove.LocationFix"),
                  station_times, station_location, "once"),
         Channel("/events", "foxglove.Log", foxglove.foxglove_schema("foxglove.Log"), event_times, events, "per event"),
-    ]
+    ] + _scan_channels(plan, schema_bytes, t0)
+
+
+def _scan_channels(plan, schema_bytes, t0):
+    """``[/acquisition/scan]`` when the plan has an acquire phase (:mod:`tracker.plan.scanplan`), else ``[]``."""
+    from tracker.plan.acquisition import offset_directions
+
+    acquire = plan.acquisition
+    if acquire is None or not acquire.planned:
+        return []
+    t = plan.trajectory
+    rows = slice(acquire.start, acquire.start + acquire.samples)
+    times = t.time_ns[rows]
+    scan_s = (times - times[0]) / 1e9
+    coverage, p_detect = acquire.coverage.at(scan_s)
+    offsets = acquire.offsets_rad
+    centre_az, centre_el = azimuth_elevation_deg(acquire.centre_enu)
+    pointed = offset_directions(acquire.centre_enu, acquire.along, acquire.cross, offsets)
+    pointed_az, pointed_el = azimuth_elevation_deg(pointed)
+    region = acquire.scan.ellipse
+    layout = Layout(SCAN.fields, {"pattern": acquire.scan.pattern.value, "k_sigma": region.k_sigma,
+                                  "fov_mrad": round(acquire.scan.fov_rad * 1e3, 9),
+                                  "semi_major_mrad": round(region.semi_major_rad * 1e3, 6),
+                                  "semi_minor_mrad": round(region.semi_minor_rad * 1e3, 6),
+                                  "orientation_deg": round(math.degrees(region.orientation_rad), 6),
+                                  "duration_s": round(acquire.scan.duration_s, 6)})
+
+    def columns(lo, hi):
+        return {"t_s": (times[lo:hi] - t0) / 1e9, "scan_t_s": scan_s[lo:hi],
+                "offset_along_urad": offsets[lo:hi, 0] * 1e6, "offset_cross_urad": offsets[lo:hi, 1] * 1e6,
+                "centre_azimuth_deg": centre_az[lo:hi], "centre_elevation_deg": centre_el[lo:hi],
+                "boresight_azimuth_deg": pointed_az[lo:hi], "boresight_elevation_deg": pointed_el[lo:hi],
+                "along_track_enu": acquire.along[lo:hi], "cross_track_enu": acquire.cross[lo:hi],
+                "coverage": coverage[lo:hi], "p_detect": p_detect[lo:hi]}
+
+    return [Channel("/acquisition/scan", "tracker.AcquisitionScan",
+                    schema_bytes("tracker.AcquisitionScan", layout, SCAN_DOC), times,
+                    lambda lo, hi, plain: _rows(layout, columns, lo, hi, plain), f"{plan.rate_hz:g} Hz")]
