@@ -30,7 +30,8 @@ DESIGNED = Path(__file__).resolve().parents[1] / "config" / "designed-example.to
 RATE = 20.0
 # the designed platform with its geometric errors calibrated away: the orbit decides the region
 CALIBRATED = {"error_budget": "base_radius_mm = 0.0\nplatform_radius_mm = 0.0\n"
-                              "base_joint_angle_mrad = [0, 0, 0, 0, 0, 0]\nplatform_joint_angle_mrad = [0, 0, 0, 0, 0, 0]"}
+                              "base_joint_angle_mrad = [0, 0, 0, 0, 0, 0]\n"
+                              "platform_joint_angle_mrad = [0, 0, 0, 0, 0, 0]"}
 
 
 def _config(extra="", tables=None):
@@ -250,7 +251,8 @@ def test_the_command_line_without_and_with_the_scan(tmp_path, capsys):
     code, text, err = run(capsys, *args, "--acquire")
     assert code == 0, err
     assert "Acquire: spiral scan from 01:41:23.700Z" in text
-    assert "Verdict (acquisition): acquisition holds by the scan" in text and "Verdict (tracking): tracking holds" in text
+    assert "Verdict (acquisition): acquisition holds by the scan" in text
+    assert "Verdict (tracking): tracking holds" in text
     assert text.rstrip().splitlines()[-1].startswith("Wrote ") and "/acquisition/scan " in text
     # the configuration's switch is the same as the option, and --no-acquire overrides it
     site = tmp_path / "site.toml"
