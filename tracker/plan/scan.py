@@ -38,6 +38,7 @@ the cells seen (``tests/test_scan.py`` checks both against a Monte Carlo).
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -244,8 +245,10 @@ class _Grid:
             ixc, iyc = np.clip(ix, 0, self.nx - 1), np.clip(iy, 0, self.ny - 1)
             near = (self.x[ixc] - c[:, 0:1]) ** 2 + (self.y[iyc] - c[:, 1:2]) ** 2 <= radius ** 2
             keep = inside & near
-            index = np.broadcast_to(np.arange(lo, lo + len(c))[:, None], keep.shape)
-            np.minimum.at(first, (iyc * self.nx + ixc)[keep], index[keep])
+            index = np.broadcast_to(np.arange(lo, lo + len(c))[:, None], keep.shape)[keep]
+            # frame-major order: a cell's first occurrence is its first disc (np.unique: 10x np.minimum.at)
+            cells, where = np.unique((iyc * self.nx + ixc)[keep], return_index=True)
+            first[cells] = np.minimum(first[cells], index[where])
         return first.reshape(self.ny, self.nx)
 
 
@@ -395,6 +398,27 @@ def shortest_scan_s(ellipse, settings, limits):
         settings.line_spacing_rad * scan_speed_rad_s(settings, limits))
 
 
+@functools.lru_cache(maxsize=32)
+def _covering_path(ellipse, settings):
+    """``(path, end)``: the pattern's path for an ellipse, and the arc length where its band (half a line spacing
+    either side) has covered the ellipse: the last of the ellipse's cells to be reached. The same for any
+    limits (a slowed-down scan reuses it)."""
+    a, b = ellipse.semi_major_rad, ellipse.semi_minor_rad
+    spacing = settings.line_spacing_rad
+    build = _spiral if settings.pattern is ScanPattern.SPIRAL else _raster
+    path = build(a, b, spacing)
+    step = max(spacing / 20.0, path.total / FINE_SAMPLES)
+    s_fine = np.linspace(0.0, path.total, max(2, math.ceil(path.total / step)) + 1)
+    fine = path.points(s_fine)
+    grid = _grid_for(ellipse, fine.min(axis=0), fine.max(axis=0), spacing / 2.0)
+    first = grid.first_cover(fine, spacing / 2.0 + 1e-12)
+    x, y = np.meshgrid(grid.x, grid.y)
+    region = (x / a) ** 2 + (y / max(b, 1e-300)) ** 2 <= 1.0
+    reached = first[region]
+    end = path.total if not len(reached) or np.any(reached >= len(s_fine)) else float(s_fine[reached.max()])
+    return path, max(end, min(step, path.total))
+
+
 def design_scan(ellipse, settings, limits):
     """Return the :class:`Scan` of an :class:`Ellipse` for :class:`~tracker.plan.acquisition.AcquisitionSettings`
     (pattern, field of view, overlap, camera rate) within :class:`ScanLimits` (module docstring); None for a
@@ -405,23 +429,11 @@ def design_scan(ellipse, settings, limits):
     (half a line spacing either side, what frames one frame spacing apart cover without a gap) has
     covered the k-sigma ellipse, then returns to the centre.
     """
-    a, b = ellipse.semi_major_rad, ellipse.semi_minor_rad
-    if a > MAX_REGION_RAD or shortest_scan_s(ellipse, settings, limits) > MAX_SCAN_S:
+    if ellipse.semi_major_rad > MAX_REGION_RAD or shortest_scan_s(ellipse, settings, limits) > MAX_SCAN_S:
         return None
     spacing = settings.line_spacing_rad
-    build = _spiral if settings.pattern is ScanPattern.SPIRAL else _raster
-    path = build(a, b, spacing)
-    # where the band has covered the ellipse: the arc length of the last cell inside it to be reached
+    path, end = _covering_path(ellipse, settings)
     step = max(spacing / 20.0, path.total / FINE_SAMPLES)
-    s_fine = np.linspace(0.0, path.total, max(2, math.ceil(path.total / step)) + 1)
-    fine = path.points(s_fine)
-    grid = _grid_for(ellipse, fine.min(axis=0), fine.max(axis=0), spacing / 2.0)
-    first = grid.first_cover(fine, spacing / 2.0 + 1e-12)
-    x, y = np.meshgrid(grid.x, grid.y)
-    region = (x / a) ** 2 + (y / max(b, 1e-300)) ** 2 <= 1.0
-    reached = first[region]
-    end = path.total if not len(reached) or np.any(reached >= len(s_fine)) else float(s_fine[reached.max()])
-    end = max(end, min(step, path.total))
     # the time law: v^2 linear in arc length between nodes, within the limits
     speed = scan_speed_rad_s(settings, limits)
     accel = limits.acceleration_rad_s2 / _WARP_ACCELERATION
