@@ -262,3 +262,35 @@ def test_the_command_line_without_and_with_the_scan(tmp_path, capsys):
     assert code == 0 and scan["planned"] and scan["pattern"] == "raster"
     code, out, err = run(capsys, "plan", "--config", str(site), *args[3:], "--json", "--no-acquire")
     assert code == 0 and not json.loads(out)["acquisition"]["scan"]["planned"]
+
+
+def test_an_ephemeris_fits_open_loop_on_a_calibrated_platform(tmp_path, capsys):
+    """A GPS-class OEM (10 m 1 sigma per axis, no covariance; then with one) on the designed platform with its
+    geometry calibrated away: the region is the orbit's alone, tens of urad, and fits the field; no element-set
+    age is offered for an ephemeris."""
+    from test_oem_cli import _covariance, oem_text
+
+    from tracker.sky.earth import earth_orientation
+    from tracker.sky.elements import shipped_sample
+
+    config = _config(tables=CALIBRATED)
+    earth = earth_orientation(config.earth)
+    world = (config, earth, Target(shipped_sample()[0], earth.timescale))
+    site = tmp_path / "calibrated.toml"
+    site.write_text(config.text)
+    plain = tmp_path / "plain.oem"
+    plain.write_text(oem_text(world, last_s=3 * 3600.0))
+    covariant = tmp_path / "cov.oem"
+    covariant.write_text(oem_text(world, last_s=3 * 3600.0, covariances=[(s, _covariance(s)) for s in
+                                                                          np.arange(0.0, 3 * 3600.0 + 1, 1800.0)]))
+    for path in (plain, covariant):
+        code, out, err = run(capsys, "plan", "--config", str(site), "--oem", str(path), "--start",
+                             "2026-12-14T00:00:00Z", "--rate", "5", "--out", str(tmp_path / "p.mcap"), "--json")
+        assert code == 0, err
+        a = json.loads(out)["acquisition"]
+        loop = a["open_loop"]
+        assert loop["fits"] and a["scan"] is None and a["acquisition"]["holds"]
+        assert a["acquisition"]["how"] == "open loop" and loop["max_element_set_age_days"] is None
+        assert loop["max_ephemeris_sigma_m"] > 100.0 and loop["geometry_urad"] == 0.0
+        assert loop["region"]["semi_major_mrad"] < 0.5
+    assert loop["orbit_sigma_urad"][0] != pytest.approx(10.0 / loop["range_km"] * 1e3, rel=0.01)  # its own covariance

@@ -79,6 +79,7 @@ class ScanWindow:
     sky_at: object
     geometry_at: object
     earth_orientation_rad: np.ndarray  # (M - entry,)
+    ages: bool = True  # the orbit source is an element set whose age the orbit model reads (an OEM's is not)
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ class AcquirePlan:
     age_days: float
     range_m: float
     fits_open_loop: bool
-    max_age_days: float  # None for an ephemeris's covariance
+    max_age_days: float  # None for an ephemeris
     max_ephemeris_sigma_m: float
     scan: object = None  # tracker.plan.scan.Scan: designed whenever the region exceeds the field of view
     coverage: object = None  # tracker.plan.scan.Coverage of the scan's frames
@@ -209,7 +210,7 @@ def plan_acquisition(settings, w):
     region = Ellipse(float(major[0]), float(minor[0]), float(angle[0]), k)
     orbit_major, orbit_minor, _ = region_semi_axes_rad(unc.orbit_covariance_rad2, np.zeros(1), np.zeros(1), 1.0)
     model = w.orbit_model
-    age = None if hasattr(model, "covariance_rtn_m2") else max_element_set_age_days(
+    age = None if not w.ages or hasattr(model, "covariance_rtn_m2") else max_element_set_age_days(
         model, unc.projection[0], float(eop[0]), float(geometry[0]), settings)
     base = dict(settings=settings, entry_ns=int(w.time_ns[w.entry]), region=region,
                 orbit_sigma_rad=(float(orbit_major[0]), float(orbit_minor[0])), earth_orientation_rad=float(eop[0]),

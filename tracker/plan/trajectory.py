@@ -391,7 +391,7 @@ def _acquire(settings, observation, origin, coarse, interpolate, offsets, time_n
     window = ScanWindow(rate_hz=rate_hz, hexapod=hexapod, station=observation.station, orbit_model=orbit_model,
                         epoch_offset_days=epoch_offset_days, alpha_rad=alpha_t, beta_rad=beta_t, time_ns=time_ns,
                         entry=line.track_skipped, timeline=line, sky_at=sky_at, geometry_at=geometry_at,
-                        earth_orientation_rad=eop)
+                        earth_orientation_rad=eop, ages=observation.target.element_set.kind != "OEM")
     acquire, angles = plan_acquisition(settings, window)
     return acquire, (line if angles is None else with_acquire_phase(line, acquire, angles))
 
