@@ -35,6 +35,7 @@ from tracker.hexapod.envelopes import ErrorBudget
 from tracker.hexapod.geometry import PlatformGeometry
 from tracker.hexapod.limits import Limits
 from tracker.hexapod.platform import ActuatorSettings, Hexapod
+from tracker.plan.acquisition import AcquisitionSettings
 from tracker.plan.trajectory import PlanSettings
 from tracker.settings import REQUIRED, default_of, describe_shape, flatten_shaped, map_shaped, specs, to_table
 from tracker.shipped import shipped_file
@@ -67,6 +68,7 @@ TABLES = {
     "limits": {"limits": Limits},
     "pointing": {"pointing": PointingSettings},
     "plan": {"plan": PlanSettings},
+    "acquisition": {"acquisition": AcquisitionSettings},
     "design": {"design": DesignSettings},
     "calibration": {"calibration": CalibrationSettings},
 }
@@ -94,6 +96,7 @@ class Config:
     limits: Limits = field(default_factory=Limits)
     pointing: PointingSettings = field(default_factory=PointingSettings)
     plan: PlanSettings = field(default_factory=PlanSettings)
+    acquisition: AcquisitionSettings = field(default_factory=AcquisitionSettings)
     design: DesignSettings = field(default_factory=DesignSettings)
     calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
     warnings: tuple = ()  # deprecations met while reading, one line each
