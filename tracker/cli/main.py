@@ -1,4 +1,5 @@
-"""The command line: tracker plan | passes | tolerances | design | export | tle | eop | track | controller-sim | layout.
+"""The command line: tracker plan | passes | tolerances | design | export | tle | eop | track | controller-sim |
+camera-sim | layout.
 
 The only package that prints. A :class:`~tracker.exceptions.TrackerError` becomes one line on stderr
 (``tracker: error: ...``) and exit status 2; limit violations with ``--strict`` give exit status 1;
@@ -13,7 +14,8 @@ import sys
 
 from tracker import __version__
 
-VERBS = ("plan", "passes", "tolerances", "design", "export", "tle", "eop", "track", "controller-sim", "layout")
+VERBS = ("plan", "passes", "tolerances", "design", "export", "tle", "eop", "track", "controller-sim", "camera-sim",
+         "layout")
 DESCRIPTION = ("Turn a LEO satellite pass into Gough-Stewart hexapod leg commands with error envelopes, "
                "recorded to MCAP for Foxglove / Lichtblick and for actuator controllers.")
 
