@@ -333,6 +333,7 @@ class _Run:
         self.offset_ns, self.round_trip_ns = estimate_offset_ns(*zip(*pings))
         self.controller, self.controller_name = link, reply.name
         self.connections["controller"] += 1
+        self._poll()  # a STATUS before the first exposure: its lengths are then between two replies
         self.event("info", f"observing {reply.name} at {link.where} (clock offset {self.offset_ns / 1e6:+.3f} ms, "
                            f"round trip {self.round_trip_ns / 1e6:.3f} ms)")
 
