@@ -90,8 +90,6 @@ def _check_options(args):
 
 OPTIONS = {"fov_rad": ("--fov-mrad", "fov_mrad", 1e-3), "rate_hz": ("--rate-hz", "rate_hz", 1.0),
            "latency_s": ("--latency-s", "latency_s", 1.0), "noise_rad": ("--noise-urad", "noise_urad", 1e-6)}
-DEFAULTS = {"fov_rad": "fov_rad", "rate_hz": "camera_rate_hz", "latency_s": "camera_latency_s",
-            "noise_rad": "camera_noise_rad"}  # the [acquisition] settings behind each
 
 
 def _camera(args, acquisition):
@@ -99,15 +97,18 @@ def _camera(args, acquisition):
     from tracker.exceptions import SettingError
     from tracker.plan.camera import Camera
 
+    defaults = {"fov_rad": (acquisition.fov_rad, "fov_mrad"), "rate_hz": (acquisition.camera_rate_hz, "camera_rate_hz"),
+                "latency_s": (acquisition.camera_latency_s, "camera_latency_s"),
+                "noise_rad": (acquisition.camera_noise_rad, "camera_noise_urad")}
     values = {}
     for name, (_, attribute, scale) in OPTIONS.items():
         given = getattr(args, attribute)
-        values[name] = getattr(acquisition, DEFAULTS[name]) if given is None else given * scale
+        values[name] = defaults[name][0] if given is None else given * scale
     try:
         return Camera(**values)
     except SettingError as exc:
         given = getattr(args, OPTIONS[exc.key][1]) is not None
-        where = OPTIONS[exc.key][0] if given else f"acquisition.{DEFAULTS[exc.key]}"
+        where = OPTIONS[exc.key][0] if given else f"acquisition.{defaults[exc.key][1]}"
         raise ConfigError(f"{where}: {exc.rule}") from None
 
 
