@@ -74,7 +74,9 @@ BACKOFF_MAX_S = 1.0
 STALE_STATUS_NS = 250_000_000  # an exposure this far past the last STATUS has no pose (the controller is away)
 BEHIND_NS = 500_000_000  # exposures this late (the process was paused) are skipped, not caught up
 HISTORY = 512  # STATUS replies kept for the interpolation
-TRUTH_BLOCK_S = 1.0  # the true directions are computed for this much of upcoming exposures at once
+# the true directions are computed for this much of upcoming exposures at once: a block of 20 costs what one
+# exposure alone does, 3 ms (benchmarks/bench_camera.py)
+TRUTH_BLOCK_S = 1.0
 EXIT_STATUS = {"duration": 0, "closed": 0, "interrupted": 130, "lost": 1, "error": 1}
 SENT = ("offset", "nosignal", "unsent", "refused")  # what became of a frame's report (FrameLog.sent codes)
 
@@ -306,7 +308,7 @@ class _Run:
         self.timelines.append(timeline)
         self.connections["corrections"] += 1
         self.truth = None  # another run may show another sky
-        # Skyfield's window of knots now (~0.3 s), not in front of the first frame's report
+        # Skyfield's window of knots now (0.18 s), not in front of the first frame's report
         self.sky.directions(sky_instants_ns(np.array([self.now_ns()]), timeline.sky_ns, timeline.t0_ns,
                                             timeline.speed))
         self.event("info", f"connected to the corrections server at {link.where}: the sky at "

@@ -29,7 +29,9 @@ from tracker.sky.orbit import Observation, interpolate_line_of_sight, sample_lin
 from tracker.sky.pointing import pointing, refract_direction
 
 NS_PER_S = 1_000_000_000
-WINDOW_S = 600.0  # the span of Skyfield knots evaluated at once: a whole LEO pass (600 knots: ~0.3 s here)
+# the span of Skyfield knots evaluated at once: a whole LEO pass, evaluated when a run's timeline arrives (600 knots:
+# 0.18 s here, benchmarks/bench_camera.py), so that no window is evaluated in front of a frame's report
+WINDOW_S = 600.0
 MARGIN_KNOTS = 3  # knots kept beyond the instants asked for: the interpolation's derivatives use two either side
 
 
