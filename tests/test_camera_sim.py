@@ -229,11 +229,13 @@ def test_the_camera_never_owns_the_controller(truth, config):
     sim = ControllerSim("127.0.0.1", port=0)
     sim.start()
     try:
-        links = CameraLinks(sim.address, ("127.0.0.1", server.port), connect_s=0.4, reconnect_s=0.3)
+        links = CameraLinks(sim.address, ("127.0.0.1", server.port), connect_s=0.4, reconnect_s=0.3,
+                            duration_s=3.0)  # a camera that stayed the owner would run, not hang the test
         with pytest.raises(StartError, match="no controller answered .* within 0.4 s .*has no owner"):
             run_camera(TrueSky(truth, config.pointing), Camera(4e-3, 20.0, 0.0, 0.0), config.geometry,
                        config.station.base_from_enu(), links)
-        assert sim.core.owner is None  # it left at once, each time
+        owner = sim.core.owner
+        assert owner is None or owner.closing  # it left at once with BYE, each time (being closed, or closed)
         with socket.create_connection(sim.address) as client:  # so a streaming client becomes the owner
             client.sendall(b"HELLO tracker 1 6\n")
             assert client.recv(100) == b"OK tracker-sim 5000 500\n"
