@@ -12,7 +12,9 @@ on SIGINT / SIGTERM (after BYE on both links; the recording is written); 2 a use
 nothing answering at an address within ``--connect-s``).
 """
 
+import contextlib
 import math
+import signal
 
 from tracker.cli.common import (
     add_common,
@@ -25,6 +27,34 @@ from tracker.cli.common import (
     with_station,
 )
 from tracker.exceptions import ConfigError
+
+
+class Interrupt:
+    """Set by SIGINT/SIGTERM under :func:`interrupt_on_signals`: ``event``, and the first ``signum``."""
+
+    def __init__(self):
+        import threading
+
+        self.event = threading.Event()
+        self.signum = None
+
+
+@contextlib.contextmanager
+def interrupt_on_signals(signals=(signal.SIGINT, signal.SIGTERM)):
+    """Yield an :class:`Interrupt` that SIGINT and SIGTERM set (main thread; the handlers are restored after),
+    so that the run can say BYE and the recording be written before the exit (130 / 143)."""
+    interrupt = Interrupt()
+
+    def handler(signum, frame):
+        interrupt.signum = interrupt.signum or signum
+        interrupt.event.set()
+
+    previous = {signum: signal.signal(signum, handler) for signum in signals}
+    try:
+        yield interrupt
+    finally:
+        for signum, old in previous.items():
+            signal.signal(signum, old)
 
 
 def add_parser(verbs):
@@ -113,7 +143,7 @@ def _camera(args, acquisition):
 
 
 def run(args, out):
-    from tracker.live.camera import CameraLinks, interrupt_on_signals, run_camera
+    from tracker.live.camera import CameraLinks, run_camera
     from tracker.live.protocol import load_token, parse_address
     from tracker.sky.orbit import Observation
     from tracker.sky.truth import BiasedTarget, TrueSky

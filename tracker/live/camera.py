@@ -30,9 +30,7 @@ come back) and ``error`` (a server that breaks the protocol) 1. Nothing answerin
 """
 
 from collections import deque
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-import signal
 import threading
 import time
 
@@ -154,32 +152,6 @@ class _End(Exception):
         self.reason, self.message = reason, message
 
 
-class Interrupt:
-    """Set by SIGINT/SIGTERM under :func:`interrupt_on_signals`: ``event``, and the first ``signum``."""
-
-    def __init__(self):
-        self.event = threading.Event()
-        self.signum = None
-
-
-@contextmanager
-def interrupt_on_signals(signals=(signal.SIGINT, signal.SIGTERM)):
-    """Yield an :class:`Interrupt` that SIGINT and SIGTERM set (main thread; the handlers are restored after),
-    so that the run can say BYE and the recording be written before the exit (130 / 143)."""
-    interrupt = Interrupt()
-
-    def handler(signum, frame):
-        interrupt.signum = interrupt.signum or signum
-        interrupt.event.set()
-
-    previous = {signum: signal.signal(signum, handler) for signum in signals}
-    try:
-        yield interrupt
-    finally:
-        for signum, old in previous.items():
-            signal.signal(signum, old)
-
-
 def run_camera(sky, camera, geometry, base_from_enu, links, *, seed=0, stop_event=None, on_event=None,
                clock_ns=time.time_ns):
     """Run the simulated camera; return its :class:`CameraResult` (never raises for a link's trouble after the
@@ -264,7 +236,10 @@ class _Run:
 
     def _check_end(self):
         if self.stop_event.is_set():
-            raise _End("interrupted", "camera-sim interrupted: said BYE to both links")
+            connected = [name for name, link in (("the corrections server", self.corrections),
+                                                 ("the controller", self.controller)) if link is not None]
+            raise _End("interrupted", "camera-sim interrupted" + (f": BYE to {' and '.join(connected)}"
+                                                                  if connected else " before it was connected"))
         if self.links.duration_s is not None and self.clock_ns() - self.started_ns >= self.links.duration_s * NS_PER_S:
             raise _End("duration", f"camera-sim ran its {self.links.duration_s:g} s")
 
