@@ -13,8 +13,10 @@ What the client does (the controller's side is the contract of :mod:`tracker.liv
    starves and STATUS never comes more often than 30 times a second): ``STATUS``, then ``APPEND``
    of the setpoints due up to ``lead_s`` ahead of the execution point (the controller's clock, or
    the first setpoint before it is reached), never more than ``capacity - level``; after the first
-   batch, ``START`` at the first setpoint's time. Setpoint times are sent unchanged (they are the
-   controller's clock, UTC); the offset only paces the batches.
+   batch, ``START`` at the first setpoint's time. The lines of a batch are taken from the
+   :class:`~tracker.live.feed.SetpointFeed` as it goes out: a closed loop may have revised every setpoint
+   not sent before (``tracker track --corrections``), never one that was. Setpoint times are sent
+   unchanged (they are the controller's clock, UTC); the offset only paces the batches.
 3. ``DONE`` with every setpoint sent: ``BYE``, result ``done``.
 
 Deadlines (each an ``error``, after STOP, STATUS, BYE), on this computer's clock plus the offset:
@@ -52,6 +54,7 @@ import time
 import numpy as np
 
 from tracker.exceptions import ConfigError
+from tracker.live.feed import SetpointFeed
 from tracker.live.link import Link, NotOwner
 from tracker.live.protocol import (
     DEFAULT_PORT,
@@ -62,7 +65,6 @@ from tracker.live.protocol import (
     ReplyTimeout,
     Setpoints,
     Status,
-    format_setpoint_lines,
 )
 
 EXIT_STATUS = {"done": 0, "fault": 1, "error": 1, "lost": 1, "interrupted": 130}
@@ -135,22 +137,27 @@ class _End(Exception):
 
 def stream(setpoints, host, port=DEFAULT_PORT, *, lead_s=2.0, poll_hz=4.0, reply_timeout_s=2.0, reconnect_s=10.0,
            end_timeout_s=END_TIMEOUT_S, token=None, start_ns=None, stop_event=None, on_sent=None, on_sending=None,
-           on_status=None, on_event=None):
+           on_status=None, on_event=None, on_clock=None):
     """Return the :class:`StreamResult` of streaming ``setpoints`` to the controller at ``host:port``.
 
-    ``start_ns`` shifts the trajectory so its first setpoint is at that controller time (default:
-    the setpoints' own times). ``end_timeout_s`` bounds ARMED past the first setpoint and the wait
-    for DONE past the last; ``token`` is sent with HELLO (see :mod:`tracker.live.link`).
-    ``stop_event`` (a threading.Event, e.g. set by a signal handler) makes it send STOP and BYE
-    and return ``interrupted``. Callbacks: ``on_sent(sent_at_ns, first_index, stop_index)`` per
+    ``setpoints``: a :class:`~tracker.live.protocol.Setpoints`, or a :class:`~tracker.live.feed.SetpointFeed`
+    whose setpoints not yet sent a closed loop may revise while the stream goes (each batch is taken from it
+    as it is sent, with the same lead, deadlines and resumption). ``start_ns`` shifts a Setpoints so its
+    first setpoint is at that controller time (default: the setpoints' own times). ``end_timeout_s`` bounds
+    ARMED past the first setpoint and the wait for DONE past the last; ``token`` is sent with HELLO (see
+    :mod:`tracker.live.link`). ``stop_event`` (a threading.Event, e.g. set by a signal handler) makes it send
+    STOP and BYE and return ``interrupted``. Callbacks: ``on_sent(sent_at_ns, first_index, stop_index)`` per
     accepted batch, ``on_sending(sent_at_ns)`` when a batch goes out and ``on_sending(None)`` once
     its fate is known (accepted, refused, or settled after a reconnection: a recording holds its
     time open meanwhile), ``on_status(received_at_ns, Status)`` per STATUS reply (our clock, ns),
-    ``on_event(level, text)`` with level ``info``, ``warning`` or ``error``. Controller problems
-    end the stream (never raise); bad arguments raise ConfigError.
+    ``on_event(level, text)`` with level ``info``, ``warning`` or ``error``, ``on_clock(offset_ns,
+    round_trip_ns, tick_s)`` once the controller's clock offset is known (and the poll's period). Controller
+    problems end the stream (never raise); bad arguments raise ConfigError.
     """
-    if not isinstance(setpoints, Setpoints):
-        raise ConfigError("setpoints: expected a tracker.live.protocol.Setpoints")
+    if not isinstance(setpoints, (Setpoints, SetpointFeed)):
+        raise ConfigError("setpoints: expected a tracker.live.protocol.Setpoints or a tracker.live.feed.SetpointFeed")
+    if isinstance(setpoints, SetpointFeed) and start_ns is not None:
+        raise ConfigError("start_ns: a SetpointFeed is streamed at its own times")
     for name, value, low in (("lead_s", lead_s, 0.0), ("reply_timeout_s", reply_timeout_s, 0.0),
                              ("end_timeout_s", end_timeout_s, 0.0)):
         if not value > low:
@@ -162,15 +169,17 @@ def stream(setpoints, host, port=DEFAULT_PORT, *, lead_s=2.0, poll_hz=4.0, reply
         raise ConfigError(f"reconnect_s: must be >= 0, got {reconnect_s}")
     if start_ns is not None:
         setpoints = setpoints.shifted(start_ns)
+    if isinstance(setpoints, Setpoints):
+        setpoints = SetpointFeed(setpoints)
     streamer = _Streamer(setpoints, host, port, lead_s, poll_hz, reply_timeout_s, reconnect_s, end_timeout_s, token,
-                         stop_event, on_sent, on_sending, on_status, on_event)
+                         stop_event, on_sent, on_sending, on_status, on_event, on_clock)
     return streamer.run()
 
 
 class _Streamer:
     def __init__(self, setpoints, host, port, lead_s, poll_hz, reply_timeout_s, reconnect_s, end_timeout_s, token,
-                 stop_event, on_sent, on_sending, on_status, on_event):
-        self.sp = setpoints
+                 stop_event, on_sent, on_sending, on_status, on_event, on_clock):
+        self.sp = setpoints  # a SetpointFeed: each batch's lines are taken (and frozen) as it is sent
         self.time_ns = setpoints.time_ns
         self.host, self.port = host, port
         self.lead_ns = int(lead_s * 1e9)
@@ -184,6 +193,7 @@ class _Streamer:
         self.on_sending = on_sending or (lambda sent_at_ns: None)
         self.on_status = on_status or (lambda received_at_ns, status: None)
         self.on_event = on_event or (lambda level, text: None)
+        self.on_clock = on_clock or (lambda offset_ns, round_trip_ns, tick_s: None)
         self.link = None
         self.name, self.capacity, self.watchdog_ms = None, None, None
         self.offset_ns, self.round_trip_ns = None, None
@@ -243,6 +253,7 @@ class _Streamer:
         self.offset_ns, self.round_trip_ns = estimate_offset_ns(*zip(*pings))
         self.on_event("info", f"controller clock offset {self.offset_ns / 1e6:+.3f} ms "
                               f"(round trip {self.round_trip_ns / 1e6:.3f} ms)")
+        self.on_clock(self.offset_ns, self.round_trip_ns, self.tick_s)
         if abs(self.offset_ns) > 1e9:
             self.on_event("warning", f"the controller's clock is {self.offset_ns / 1e9:+.3f} s from ours; setpoint "
                                      "times are the controller's and are sent unchanged")
@@ -359,7 +370,7 @@ class _Streamer:
             sent_at_ns = self.pending_sent_at_ns = time.time_ns()
             self.on_sending(sent_at_ns)
             try:
-                self.level = self.link.append(format_setpoint_lines(self.sp, first, stop), stop - first)
+                self.level = self.link.append(self.sp.lines(first, stop), stop - first)
             except RejectedError as exc:
                 self.pending = None
                 self.on_sending(None)
