@@ -16,6 +16,8 @@ import math
 
 from tracker.cli.common import Progress, warn
 from tracker.cli.plan import add_plan_options, choose, make_plan
+from tracker.cli.track_loop import DEFAULT_CORRECTIONS
+from tracker.cli.track_records import metadata_record, report, track_end, track_start
 from tracker.exceptions import ConfigError
 
 REHEARSE_S = 3.0  # --rehearse without a value: the trajectory starts this long from now
@@ -55,6 +57,10 @@ def add_parser(verbs):
     track.add_argument("--token-file", metavar="FILE",
                        help=f"the controller's token (one line), sent with HELLO; default: the environment variable "
                        f"{TOKEN_ENV}, else none")
+    track.add_argument("--corrections", metavar="[HOST:]PORT", nargs="?", const=DEFAULT_CORRECTIONS,
+                       help=f"close the loop: listen for a tracking camera's offsets (the corrections protocol; "
+                       f"default {DEFAULT_CORRECTIONS}), lock on the first, regenerate the setpoints from the "
+                       "corrected direction; plans get the acquire phase (a scan) unless --no-acquire")
     track.add_argument("--foxglove", metavar="[HOST:]PORT", nargs="?", const="127.0.0.1:8765",
                        help="also publish the run live over the Foxglove WebSocket protocol (default "
                        "127.0.0.1:8765): connect Foxglove or Lichtblick to ws://HOST:PORT")
@@ -80,6 +86,8 @@ def _check_options(args):
     for name, value, ok, rule in checks:
         if not (math.isfinite(value) and ok):
             raise ConfigError(f"{name}: must be {rule}, got {value:g}")
+    if args.corrections is not None and args.replay is not None:
+        raise ConfigError("--corrections: closes the loop on a plan's prediction; a --replay has none (plan the pass)")
     if args.replay is not None:  # --config and --orientation say the platform the replay is checked against
         given = [name for name in PLAN_OPTIONS if getattr(args, name, None) is not None
                  and name not in ("config", "orientation")]
@@ -191,6 +199,13 @@ def run(args, out):
 
     _check_options(args)
     host, port = parse_address(args.controller)
+    corrections_address = None
+    if args.corrections is not None:
+        from tracker.cli.track_loop import parse_corrections
+
+        corrections_address = parse_corrections(args.corrections)
+        if args.acquire is None:  # the camera must find the target: the plan starts tracking with its scan
+            args.acquire = True
     token = _token(args)
     listen = None
     if args.foxglove is not None:
@@ -248,7 +263,9 @@ def run(args, out):
             raise ConfigError(f"the trajectory starts at {_iso(plan_start_ns)}, "
                               + (f"{-ahead_s:.1f} s ago" if ahead_s < 0 else f"in {ahead_s:.1f} s: too soon")
                               + "; --rehearse shifts it to start in a few seconds (a dry run)")
-    sent = run_setpoints(source.setpoints, timeline)
+    from tracker.live.feed import SetpointFeed
+
+    sent = SetpointFeed(run_setpoints(source.setpoints, timeline))  # a closed loop revises what is not yet sent
     copy_ns = timeline.map_ns  # the time map of the replayed recording's messages
     if args.replay is not None and recorded_on is not None:
         copy_ns = lambda ns: timeline.map_ns(recorded_on.plan_ns(ns))  # noqa: E731
@@ -260,29 +277,46 @@ def run(args, out):
             DEFINITION_KEY: DEFINITION})
 
     recorder = Recorder(sent, timeline.speed, None, _terminal)
+    loop = None
+    if corrections_address is not None:
+        from tracker.cli.track_loop import Corrections
+
+        loop = Corrections(corrections_address, chosen, plan, inputs, timeline, sent, lead_s=args.lead_s,
+                           forced=args.force, echo=_terminal)
     result = None
-    track = _track_start(args, timeline, format_address(host, port), len(sent), checked, token)
+    track = track_start(args, timeline, format_address(host, port), len(sent), checked, token)
+    if loop is not None:
+        track["corrections"] = {"address": loop.where, "prior_sigma_time_bias_s": loop.prior_sigma[0],
+                                "prior_sigma_cross_track_m": loop.prior_sigma[1]}
     with stop_on_signals() as interrupt:  # from here on a signal stops the run and the recording is finalised
         view = None
-        if listen is not None:
-            view, recorder.live = _live(listen, args, plan, inputs, timeline, copy_ns)
         try:
-            recording = _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, track, checked)
+            if listen is not None:
+                view, recorder.live = _live(listen, args, plan, inputs, timeline, copy_ns)
+            recording = _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, track, checked,
+                                   loop)
         except BaseException:
             if view is not None:
                 recorder.live.close()
                 view.close()
+            if loop is not None:
+                loop.server.close()
             raise
         try:
-            result = _stream(args, host, port, sent, recorder, interrupt, token)
+            if loop is not None:
+                loop.start()
+            result = _stream(args, host, port, sent, recorder, interrupt, token, loop)
         finally:
+            if loop is not None:
+                loop.close()
             if recorder.live is not None:
                 recorder.live.close()
                 view.close()
             status = _exit_status(result, interrupt)
-            counts = recording.close(lambda written: {"track": _metadata(_track_end(track, recorder, result, status,
-                                                                                    written))})
-    _report(args, out, result, recorder, timeline, counts, status, token)
+            end = {} if loop is None else {"corrections": loop.summary()}
+            counts = recording.close(lambda written: {"track": metadata_record(dict(
+                track_end(track, recorder, result, status, written), **end))})
+    report(args, out, result, recorder, timeline, counts, status, token, end.get("corrections"))
     return status
 
 
@@ -324,7 +358,7 @@ def _live(listen, args, plan, inputs, timeline, copy_ns):
     return view, publication
 
 
-def _stream(args, host, port, sent, recorder, interrupt, token):
+def _stream(args, host, port, sent, recorder, interrupt, token, loop=None):
     """Wait until it is time, then stream; return the StreamResult."""
     import time
 
@@ -338,10 +372,17 @@ def _stream(args, host, port, sent, recorder, interrupt, token):
             message = "interrupted before connecting to the controller"
             recorder.on_event("warning", message)
             return StreamResult("interrupted", message, None)
+    on_status, on_clock = recorder.on_status, None
+    if loop is not None:
+        def on_status(received_at_ns, status):
+            recorder.on_status(received_at_ns, status)
+            loop.on_status(received_at_ns, status)
+
+        on_clock = loop.on_clock
     return stream(sent, host, port, lead_s=args.lead_s, poll_hz=args.poll_hz, reply_timeout_s=args.reply_timeout_s,
                   reconnect_s=args.reconnect_s, end_timeout_s=args.end_timeout_s, token=token,
                   stop_event=interrupt.event, on_sent=recorder.on_sent, on_sending=recorder.on_sending,
-                  on_status=recorder.on_status, on_event=recorder.on_event)
+                  on_status=on_status, on_event=recorder.on_event, on_clock=on_clock)
 
 
 def _duration(seconds):
@@ -361,68 +402,7 @@ def _exit_status(result, interrupt):
     return result.exit_status
 
 
-def _result_record(result):
-    from tracker.live.stream import describe
-
-    if result is None:
-        return {"reason": "aborted", "message": "the run ended on an internal error (see its traceback)"}
-    status = result.status
-    return {
-        "reason": result.reason, "message": result.message, "sent": result.sent, "batches": result.batches,
-        "resent": result.resent, "reconnects": result.reconnects, "statuses": result.statuses,
-        "offset_ns": result.offset_ns, "round_trip_ns": result.round_trip_ns,
-        "error_code": getattr(result.error, "code", None),
-        "last_status": None if status is None else {
-            "state": status.state, "time_ns": status.time_ns, "level": status.level,
-            "length_mm": list(status.length_mm), "fault": status.fault or "0", "described": describe(status)},
-    }
-
-
-def _metadata(record):
-    """A metadata record: values are strings, text as is, None as "", anything else as JSON."""
-    import json
-
-    return {k: "" if v is None else v if isinstance(v, str) else json.dumps(v, sort_keys=True, default=str)
-            for k, v in record.items()}
-
-
-def _track_start(args, timeline, address, setpoints, violations, token):
-    """The ``track`` record's keys known before the run (written first as ``track.start``), in their order."""
-    from tracker.record.livewriter import FLUSH_S
-
-    return {
-        "source": "plan" if args.replay is None else f"replay {args.replay}",
-        "controller_address": address,
-        "controller_name": None, "controller_capacity": None, "controller_watchdog_ms": None,
-        "speed": timeline.speed,
-        "rehearse": args.rehearse is not None,
-        "rehearse_s": args.rehearse,
-        "timeline": timeline.describe(),
-        "plan_start_ns": timeline.plan_start_ns, "plan_start_utc": _iso(timeline.plan_start_ns),
-        "run_start_ns": timeline.run_start_ns, "run_start_utc": _iso(timeline.run_start_ns),
-        "shift_ns": timeline.shift_ns,
-        "setpoints": setpoints,
-        **{key: value for key, value in violations.items() if key != "tracker"},
-        "forced": bool(args.force),
-        "lead_s": args.lead_s, "poll_hz": args.poll_hz, "reply_timeout_s": args.reply_timeout_s,
-        "reconnect_s": args.reconnect_s, "end_timeout_s": args.end_timeout_s,
-        "token": "set" if token else "none",
-        "recording": {"written": "as the run goes", "flush_s": FLUSH_S},
-    }
-
-
-def _track_end(track, recorder, result, status, written):
-    """The ``track`` record at the end: the start's keys, what the controller said, the result, the recording."""
-    end = dict(track)
-    if result is not None:
-        end.update(controller_name=result.controller, controller_capacity=result.capacity,
-                   controller_watchdog_ms=result.watchdog_ms)
-    end.update(result=_result_record(result), tracking_error=recorder.tracking_summary(), exit_status=status)
-    end["recording"] = dict(track["recording"], chunks=written.chunks, late_messages=written.late)
-    return end
-
-
-def _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, track, checked):
+def _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, track, checked, loop=None):
     """Open the live recording (the plan's channels on the run's timeline, the controller's) and start it.
 
     A replay's ``tracker`` record is ``checked["tracker"]`` (the digest of its legs as written); the
@@ -431,7 +411,17 @@ def _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, t
     from tracker.record.livewriter import block_ns_for, plan_recording, replay_recording
 
     live_channels = [(topic, *SCHEMAS[topic], RATES[topic]) for topic in CONTROLLER_TOPICS]
-    start = {"track.start": _metadata(track)}
+    take = recorder.take
+    if loop is not None:
+        from tracker.live.correction_record import live_channels as correction_channels
+
+        live_channels += correction_channels()
+
+        def take():
+            groups, horizon_ns = recorder.take()
+            more, loop_horizon_ns = loop.recorder.take()
+            return groups + more, min(horizon_ns, loop_horizon_ns)
+    start = {"track.start": metadata_record(track)}
     if plan is not None:
         recording = plan_recording(args.out, plan, inputs, summary, None if timeline.identity else timeline.map_ns,
                                    live_channels, start, block_ns=block_ns_for(sent.time_ns),
@@ -440,7 +430,7 @@ def _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, t
         recording = replay_recording(args.out, args.replay, copy_ns, live_channels,
                                      {**start, "tracker": checked["tracker"]}, ("track", "track.start", "tracker"),
                                      block_ns=block_ns_for(sent.time_ns))
-    recording.follow(recorder.take)
+    recording.follow(take)
     try:
         return recording.start()
     except BaseException:
@@ -448,49 +438,3 @@ def _recording(args, plan, inputs, summary, timeline, copy_ns, recorder, sent, t
         raise
 
 
-def _report(args, out, result, recorder, timeline, counts, status, token):
-    import os
-
-    from tracker.cli.render import dumps
-    from tracker.live.stream import describe
-
-    size = os.path.getsize(args.out) if os.path.isfile(args.out) else None
-    tracking = recorder.tracking_summary()
-    if result is not None and result.reason in ("fault", "error", "lost") and result.status is not None:
-        warn([f"the controller's last state: {describe(result.status)}"], "error")
-    if args.json:
-        document = {
-            "controller": {"address": args.controller, "name": result.controller, "capacity": result.capacity,
-                           "watchdog_ms": result.watchdog_ms, "token": "set" if token else "none"},
-            "result": _result_record(result),
-            "exit_status": status,
-            "timeline": {"speed": timeline.speed, "rehearse_s": args.rehearse,
-                         "plan_start_utc": _iso(timeline.plan_start_ns), "run_start_utc": _iso(timeline.run_start_ns),
-                         "shift_ns": timeline.shift_ns},
-            "setpoints": len(recorder.setpoints),
-            "tracking_error": tracking,
-            "output": {"path": str(args.out), "bytes": size, "messages": counts},
-        }
-        print(dumps(document), file=out)
-        return
-    name = result.controller or args.controller
-    lines = [f"Streamed {result.sent} of {len(recorder.setpoints)} setpoints to {name}: {result.reason} "
-             f"({result.batches} batches, {result.resent} lines resent, {result.reconnects} reconnections, "
-             f"{result.statuses} STATUS replies"
-             + (f"; clock offset {result.offset_ns / 1e6:+.3f} ms, round trip {result.round_trip_ns / 1e6:.3f} ms"
-                if result.offset_ns is not None else "") + ")."]
-    if timeline.identity:
-        lines.append(f"Real time: the first setpoint at {_iso(timeline.run_start_ns)}.")
-    else:
-        lines.append(f"Run timeline: the plan's {_iso(timeline.plan_start_ns)} at {_iso(timeline.run_start_ns)}"
-                     + (f", {timeline.speed:g}x faster (velocities sent x {timeline.speed:g})"
-                        if timeline.speed != 1.0 else "") + ".")
-    if tracking is not None:
-        lines.append(f"Tracking error (commanded - actual, {tracking['statuses']} STATUS replies in RUNNING or DONE): "
-                     f"max {tracking['max_abs_error_mm']:.4f} mm (leg {tracking['leg']} at t = "
-                     f"{tracking['t_s']:.3f} s); "
-                     f"RMS per leg {', '.join(f'{v:.4f}' for v in tracking['rms_error_per_leg_mm'])} mm.")
-    total = sum(counts.values())
-    lines.append(f"Wrote {args.out} ({size / 1e6:.2f} MB, " if size is not None else f"Wrote {args.out} (")
-    lines[-1] += f"{total} messages: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + ")."
-    print("\n".join(lines), file=out)

@@ -221,11 +221,6 @@ class CorrectionsServer:
         """Wait until a report is there (or ``timeout_s``); return whether one is."""
         return self._wake.wait(timeout_s)
 
-    @property
-    def camera_connected(self):
-        with self._lock:
-            return any(c.camera and c.hello and c.closing is None for c in self._connections)
-
     # -- serving ---------------------------------------------------------------------------------
 
     def _serve(self):

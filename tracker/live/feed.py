@@ -60,8 +60,3 @@ class SetpointFeed:
             self.revisions += 1
             self.revision[start:stop] = self.revisions
             return self.revisions
-
-    def snapshot(self):
-        """Return the setpoints as they stand, as a :class:`~tracker.live.protocol.Setpoints` (a copy)."""
-        with self._lock:
-            return Setpoints(self.time_ns, self.length_mm, self.velocity_mm_s)

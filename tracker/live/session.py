@@ -26,7 +26,8 @@ topic                       schema                      messages (log time)
 /controller/setpoints       tracker.ControllerSetpoint  one per setpoint accepted by the controller, in
                                                         order (when its batch was sent, this computer's
                                                         UTC clock): index, batch, t_s, lead_s, the
-                                                        lengths and velocities sent
+                                                        lengths and velocities sent, the revision (0:
+                                                        the plan's; a closed loop's regenerations)
 /controller/status          tracker.ControllerStatus    one per STATUS reply (the controller's t_ns):
                                                         state, level, actual lengths, fault
 /controller/tracking_error  tracker.TrackingError       one per STATUS reply in RUNNING or DONE (its
@@ -78,6 +79,7 @@ SETPOINTS = Layout([
     Field("lead_s", decimals=6),
     Field("length_mm", size=LEGS, decimals=4),
     Field("velocity_mm_s", size=LEGS, decimals=4),
+    Field("revision", "int"),
 ])
 SETPOINTS_DOC = {
     "index": "position of the setpoint in the trajectory (0: the first)",
@@ -86,6 +88,8 @@ SETPOINTS_DOC = {
     "lead_s": "how long before its time it was sent (the setpoint's time minus the send time)",
     "length_mm": "leg lengths sent, leg 1 first",
     "velocity_mm_s": "leg length rates sent (the plan's times the speed K)",
+    "revision": "which trajectory the setpoint is of: 0 the plan's, n the n-th a closed loop regenerated "
+                "(tracker track --corrections; /correction/regenerations)",
     "start_ns": "time of the first setpoint, ns since the Unix epoch (UTC, the controller's clock)",
     "speed": "the time compression K of the run (1: real time)",
 }
@@ -392,9 +396,11 @@ class Recorder:
     def _setpoint_columns(self, index, batch, sent_ns):
         sp = self.setpoints
         times = sp.time_ns[index]
+        revision = getattr(sp, "revision", None)
         return {"index": index, "batch": batch, "t_s": (times - self.start_ns) / NS_PER_S,
                 "lead_s": (times - sent_ns) / NS_PER_S, "length_mm": sp.length_mm[index],
-                "velocity_mm_s": sp.velocity_mm_s[index]}
+                "velocity_mm_s": sp.velocity_mm_s[index],
+                "revision": np.zeros(len(index), dtype=np.int64) if revision is None else revision[index]}
 
     def _status_payload(self, received_ns, status):
         return json.dumps({"state": status.state, "t_s": round((status.time_ns - self.start_ns) / NS_PER_S, 9),
