@@ -72,7 +72,8 @@ def run_loop(tmp, *, config=None, speed=1.0, rate_hz=None, lead_s=2.0, rehearse_
     try:
         _wait_port(controller_port, sim)
         track = subprocess.Popen(_tracker("track", *plan, "--controller", f"127.0.0.1:{controller_port}",
-                                          "--rehearse", rehearse_s, "--speed", speed, "--lead-s", lead_s / speed, "--poll-hz", poll_hz,
+                                          "--rehearse", rehearse_s, "--speed", speed, "--lead-s", lead_s / speed,
+                                          "--poll-hz", poll_hz,
                                           *(("--corrections", f"127.0.0.1:{corrections_port}") if corrections
                                             else ()), "--out", track_path, "--json"),
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -139,8 +140,8 @@ def residual_from_status(track_path, config=None, time_bias_s=0.5, cross_track_m
     from tracker.sky.truth import BiasedTarget, TrueSky
 
     topics, metadata = read_mcap(track_path)
-    record = {k: json.loads(v) if v[:1] in "{[0123456789-tfn" else v for k, v in metadata["track"].items() if v}
-    plan_start, run_start, speed = record["plan_start_ns"], record["run_start_ns"], record["speed"]
+    plan_start, run_start, speed = (json.loads(metadata["track"][key]) for key in ("plan_start_ns", "run_start_ns",
+                                                                                   "speed"))
     rows = [s for s in topics["/controller/status"] if s["state"] == "RUNNING"]
     time_ns = np.array([s["time_ns"] for s in rows], dtype=np.int64)
     lengths_mm = np.array([s["length_mm"] for s in rows], dtype=float)
