@@ -167,3 +167,17 @@ def _camera_rate_hz(config, rate_hz):
     from tracker.cli.config import load_config
 
     return load_config(config).acquisition.camera_rate_hz
+
+
+def planned(tmp, config, rate_hz=10):
+    """``(chosen, plan, inputs)`` of the shipped sample's first pass with ``config``, planned with its acquire phase
+    as ``tracker track --corrections`` plans it (``tmp``: where its --out would go)."""
+    from tracker.cli.main import build_parser
+    from tracker.cli.plan import choose, make_plan
+
+    args = build_parser().parse_args(["track", "--config", str(config), "--start", "2026-12-14T00:00:00Z", "--rate",
+                                      str(rate_hz), "--acquire", "--controller", "127.0.0.1:1", "--out",
+                                      str(tmp / "never.mcap")])
+    chosen = choose(args, args.out)
+    plan, _, inputs = make_plan(chosen, None)
+    return chosen, plan, inputs
