@@ -183,7 +183,10 @@ class CorrectionLoop:
         record["innovation_along_urad"], record["innovation_cross_urad"] = innovation[0], innovation[1]
         record["chi2"] = update.chi2
         if not update.used:
-            self.rejected_in_a_row += 1
+            # a lock is judged wrong only on the platform following it: in a blend (or a scan still in the
+            # controller's buffer) the pose between STATUS replies is the least certain
+            following = self.following_ns is not None and r.time_ns >= self.following_ns
+            self.rejected_in_a_row += 1 if following else 0
             if self.rejected_in_a_row >= RELOCK_AFTER and self.lock is not None:
                 self.filter.reset(sky_t)
                 self.counts["relocks"] += 1
