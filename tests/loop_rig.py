@@ -53,15 +53,19 @@ def read_mcap(path):
 
 def run_loop(tmp, *, config=None, speed=1.0, rate_hz=None, lead_s=2.0, rehearse_s=6.0, corrections=True, poll_hz=10.0,
              time_bias_s=0.5, cross_track_m=300.0, latency_s=0.05, camera_rate_hz=None, noise_urad=None, lag_s=0.02,
-             seed=1, guard_s=1800.0):
+             seed=1, watchdog_ms=2000, guard_s=1800.0):
     """Run the three processes; return a dict: ``track`` (its ``--json``), ``camera`` (camera-sim's, or None),
     ``track_path``, ``camera_path``, the exit codes and stderr texts. ``guard_s`` only guards against a hang.
 
     Compressed ``speed``-fold, the whole sky is: the camera's rate times ``speed``, its latency and the
     actuators' lag divided by it (``latency_s``, ``camera_rate_hz``, ``lag_s`` are the physical ones), so that
-    a compressed run is the real one in the pass's time."""
+    a compressed run is the real one in the pass's time. The controller's watchdog is ``watchdog_ms`` (2 s, not the
+    simulator's 0.5 s: on the shared 2-core machine these runs were measured on, at a load average of 9, the
+    streaming process was twice held off the processor for more than 0.5 s, which a real station's computer
+    is not; the loop's figures do not depend on it)."""
     controller_port, corrections_port = free_port(), free_port()
     sim = subprocess.Popen(_tracker("controller-sim", "--listen", f"127.0.0.1:{controller_port}",
+                                    "--watchdog-ms", watchdog_ms,
                                     "--speed-max-mm-s", 100.0 * speed, "--acceleration-max-mm-s2", 500.0 * speed**2,
                                     "--lag-s", lag_s / speed),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -94,6 +94,16 @@ def test_an_offset_beyond_the_gate_is_rejected_and_changes_nothing(predicted, co
     assert not earlier.used and f.estimate is before
 
 
+def test_the_first_offset_may_come_before_the_filters_origin(predicted, config, sky):
+    """A camera may see the target on the approach, before the first tracked sample the filter starts at: before any
+    offset the prior holds at any instant."""
+    t = CULMINATION_S - 30.0
+    exact_receive, _ = _exact(predicted, config, [t])
+    f = BiasFilter(sky, (0.12, 500.0), t + 5.0)
+    assert f.update(t, sky_offset_of(sky, [t], exact_receive)[0], 10e-6).used
+    assert f.estimate.offset_s == t and abs(f.estimate.time_bias_s - BIAS_S) < 5e-3
+
+
 def test_the_lag_of_a_first_order_actuator():
     tau_s, h = 0.02, 1e-4
     time_s = np.arange(0.0, 2.0, h)

@@ -240,3 +240,32 @@ def test_the_blend_has_no_step_in_position_velocity_or_acceleration():
     assert np.allclose(np.gradient(length[:, 0], h)[2:-2], velocity[2:-2, 0], atol=1e-6)  # the rate is the blend's
     assert np.array_equal(length[t_s <= 0], current[t_s <= 0])
     assert np.allclose(length[t_s >= duration_s], target[t_s >= duration_s], atol=1e-15)
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--corrections", "nonsense::"], "tracker: error: --corrections: address: expected HOST, HOST:PORT"),
+    (["--corrections", "5152", "--replay", "x.mcap"], "tracker: error: --corrections: closes the loop on a plan's "
+                                                      "prediction; a --replay has none"),
+])
+def test_bad_corrections_options_are_one_line_and_exit_2(capsys, tmp_path, options, message):
+    from tests.helpers import run as run_cli
+
+    code, _, err = run_cli(capsys, "track", "--controller", "127.0.0.1:9", "--rehearse", *options, "--out",
+                           str(tmp_path / "x.mcap"))
+    assert code == 2 and err.strip().splitlines()[-1].startswith(message), err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_corrections_port_in_use_is_one_line_exit_2_and_no_file(capsys, tmp_path):
+    from tests.helpers import run as run_cli
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code, _, err = run_cli(capsys, "track", "--config", str(CONFIG), "--start", "2026-12-14T00:00:00Z", "--rate",
+                               "5", "--controller", "127.0.0.1:9", "--corrections", str(port), "--rehearse", "--out",
+                               str(tmp_path / "x.mcap"))
+    assert code == 2 and err.strip().splitlines()[-1] == (f"tracker: error: --corrections 127.0.0.1:{port}: cannot "
+                                                          "listen there (Address already in use)"), err
+    assert list(tmp_path.iterdir()) == []

@@ -261,7 +261,8 @@ class BiasFilter:
 
     ``prior_sigma`` ``(sigma_b_s, sigma_c_m)``: the 1 sigma before any offset (the rates' are
     :data:`PRIOR_RATE_S_S`, :data:`PRIOR_RATE_M_S`); :meth:`update` takes one offset at a time, in time order
-    (an earlier one is not used: the caller's ORDER rule keeps them in order).
+    (an earlier one than the last used is not used: the caller's ORDER rule keeps them in order; the first may
+    be at any instant, before ``offset_s`` too).
     """
 
     def __init__(self, sky, prior_sigma, offset_s=0.0):
@@ -310,6 +311,8 @@ class BiasFilter:
         ``sigma_rad`` per axis; return its :class:`Update`. Beyond the gate it is not used (``gate=False``: used
         whatever its innovation)."""
         offset_s = float(offset_s)
+        if self.estimate.updates == 0 and offset_s < self.estimate.offset_s:
+            self.reset(offset_s)  # before any offset the prior holds at any instant (a sighting on the approach)
         if offset_s < self.estimate.offset_s:
             return Update(np.asarray(measured_rad, dtype=float), np.full(2, np.nan), math.inf, False)
         prior = self.predicted(offset_s)
