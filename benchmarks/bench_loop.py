@@ -2,7 +2,7 @@
 
     python benchmarks/bench_loop.py                     # the acceptance, in real time (the pass's length)
     python benchmarks/bench_loop.py --open-loop         # the same run with no camera, beside it
-    python benchmarks/bench_loop.py --sweep             # camera latency x lead, compressed on the short pass
+    python benchmarks/bench_loop.py --sweep             # camera latency x lead, on the short pass (real time)
 
 Three real processes over loopback (``tests/loop_rig.py``): ``tracker controller-sim`` (its actuators' first-order
 lag, 20 ms), ``tracker camera-sim --time-bias-s 0.5 --cross-track-m 300`` (noise 10 urad, 20 frames a second,
@@ -11,8 +11,8 @@ camera's first OFFSET came and when the loop locked (seconds from the start of t
 pointing residual (camera-sim's ``/pointing/residual``: true minus pointed from the legs the actuators reached;
 and, independently, the track recording's STATUS lengths through forward kinematics against the truth) from
 5 s after the lock to the end of the tracked window, its median, 95 % and max against 10 % of the eq. (23)
-budget, and the time-bias and cross-track estimates' errors. ``--sweep`` runs the short pass compressed with
-camera latencies and leads growing until the residual leaves the budget or the loop does not lock.
+budget, and the time-bias and cross-track estimates' errors. ``--sweep`` runs the short pass in real time with
+camera latencies and leads growing (:data:`SWEEP`) to find where the loop breaks.
 """
 
 import argparse
@@ -95,6 +95,28 @@ def _print(title, f):
                   f"({s['samples']} samples): {verdict} 10 % of the {f['budget_urad']:.0f} urad budget")
 
 
+SWEEP = ((2.0, 0.05), (2.0, 0.5), (2.0, 1.0), (2.0, 2.0), (5.0, 2.0), (2.0, 4.0))  # (lead_s, camera latency_s)
+
+
+def sweep(root):
+    """The loop against the camera's latency and the lead, in real time on the short pass, with offsets kept up to
+    10 s old (``acquisition.max_offset_age_s``: its 0.5 s default would refuse every offset of a later camera)."""
+    config = root / "sweep.toml"
+    config.write_text(Path(SHORT_PASS).read_text().replace("[acquisition]", "[acquisition]\nmax_offset_age_s = 10.0"))
+    for lead_s, latency_s in SWEEP:
+        where = root / f"lead{lead_s:g}-latency{latency_s:g}"
+        where.mkdir(exist_ok=True)
+        run = run_loop(where, config=str(config), speed=1.0, rate_hz=10, lead_s=lead_s, latency_s=latency_s)
+        f = figures(run, 1.0, str(config))
+        s, nan = f.get("camera_residual", {}), float("nan")
+        print(f"lead {lead_s:g} s, camera latency {latency_s:g} s: exit {run['track_code']}, lock "
+              f"{f['lock_after_track_start_s']} s after the scan's start; from lock + 5 s residual median "
+              f"{s.get('median_urad', float('nan')):.1f}, 95 % {s.get('p95_urad', float('nan')):.1f}, max "
+              f"{s.get('max_urad', float('nan')):.1f} urad ({s.get('samples', 0)} frames); time bias error "
+              f"{f.get('time_bias_error_ms', nan):+.2f} ms (max {f.get('time_bias_error_max_ms', nan):.2f})",
+              flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--speed", type=float, default=1.0)
@@ -106,18 +128,7 @@ def main():
         root = Path(args.keep or scratch)
         root.mkdir(parents=True, exist_ok=True)
         if args.sweep:
-            for lead_s in (2.0, 5.0):
-                for latency_s in (0.05, 0.2, 0.5, 1.0, 2.0):
-                    where = root / f"lead{lead_s:g}-latency{latency_s:g}"
-                    where.mkdir(exist_ok=True)
-                    run = run_loop(where, config=SHORT_PASS, speed=4.0, rate_hz=10, lead_s=lead_s,
-                                   latency_s=latency_s)
-                    f = figures(run, 4.0, SHORT_PASS)
-                    s = f.get("camera_residual", {})
-                    print(f"lead {lead_s:g} s, latency {latency_s:g} s: lock "
-                          f"{f['lock_after_track_start_s']} s; residual median {s.get('median_urad', float('nan')):.1f}"
-                          f" max {s.get('max_urad', float('nan')):.1f} urad; time bias error "
-                          f"{f.get('time_bias_error_ms', float('nan')):+.2f} ms", flush=True)
+            sweep(root)
             return
         run = run_loop(root, speed=args.speed, corrections=not args.open_loop)
         if run["track_code"] != 0:
