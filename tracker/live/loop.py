@@ -23,7 +23,8 @@ and the setpoints the client sends (:class:`~tracker.live.feed.SetpointFeed`):
   extrapolated); after as long again, a **scan** about the estimate (:func:`tracker.plan.scan.design_scan` on
   the estimate's k-sigma region, at least the field of view across, within the legs' share), and again,
   1.5 times wider, whenever one ends without the target. Before the first lock, the plan's own scan is
-  the first; if it ends without the target, the same.
+  the first; if it ends without the target, the same. Every timer also waits the camera's latency (the
+  largest age of the last :data:`AGES` reports): exposures reach the loop that late.
 
 Every clock here is the controller's (this computer's plus the offset the client's PINGs found); the filter
 works on the pass's time (the sky's).
@@ -54,6 +55,7 @@ PROBES = 9  # instants ahead at which that is judged
 RELOCK_AFTER = 10  # offsets rejected in a row: the lock was wrong, the filter starts from its prior again
 FIELD_MARGIN = 1.05  # an offset beyond this times half the field of view cannot be this camera's
 SCAN_GROWTH = 1.5  # each scan after one that found nothing searches this much wider
+AGES = 20  # reports whose latency the timers wait for (the largest of them)
 SLOWER, SLOWDOWNS = 0.85, 4  # a scan the re-check refuses is slowed down, at most this many times
 
 
@@ -87,6 +89,7 @@ class CorrectionLoop:
         plan_scan_end = scan_end_ns if scan_end_ns is not None else int(loop.time_ns[loop.track.start])
         self.search_until_ns = timeline.map_ns(int(plan_scan_end))  # run time: when acquiring gives up waiting
         self.scans, self.scale = 0, 1.0
+        self.ages_ns = deque(maxlen=AGES)  # arrival minus exposure of the latest reports (the camera's latency)
         self.rejected_in_a_row = 0
         self.lag_s = 0.0
         self._statuses_seen, self._lag_statuses = 0, -1  # STATUS replies received; when the lag was measured
@@ -160,6 +163,7 @@ class CorrectionLoop:
         if r.use == "used":
             record["use"] = self._measure(r, sky_t, record)
         self.counts[record["use"]] += 1
+        self.ages_ns.append(max(int(r.received_ns) - int(r.time_ns), 0))
         self.recorder.add(OFFSETS_TOPIC, r.received_ns, record)
 
     def _measure(self, r, sky_t, record):
@@ -275,7 +279,9 @@ class CorrectionLoop:
     # -- timers ----------------------------------------------------------------------------------
 
     def _supervise(self):
-        now, lost_ns = self.now_ns(), int(self.settings.lost_after_s * NS_PER_S)
+        # the timers run on exposure times, which reach here the camera's latency late: it is waited for too
+        now = self.now_ns()
+        lost_ns = int(self.settings.lost_after_s * NS_PER_S) + (max(self.ages_ns) if self.ages_ns else 0)
         if self.now_ns() > self.timeline.map_ns(int(self.loop.time_ns[self.loop.track.stop - 1])):
             return  # the window is over: nothing to search for
         if self.state == "acquiring" and self.scan_end_ns is None and now > self.search_until_ns + lost_ns:
@@ -308,12 +314,12 @@ class CorrectionLoop:
         limits = scan_limits_at(loop, span) if len(span) > 1 else None
         scan = None if limits is None else design_scan(region, self.settings, limits)
         self.scans += 1
-        self.scale *= SCAN_GROWTH
         for _ in range(SLOWDOWNS):
             if scan is None:
                 break
             aim = Aim(self.filter.predicted(t_start), self.lag_s * self.timeline.speed, scan, int(loop.time_ns[start]))
             if self._commit(aim, start, why=f"scan ({why})"):
+                self.scale *= SCAN_GROWTH  # the next one, if this one ends without the target, searches wider
                 self.state = "scanning"
                 self.scan_end_ns = self.timeline.map_ns(int(loop.time_ns[start]) + int(scan.duration_s * NS_PER_S))
                 self.recorder.event("info", f"corrections: scanning again ({why}): a {2e3 * region.semi_major_rad:.1f} "
