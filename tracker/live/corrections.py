@@ -105,8 +105,8 @@ def parse_line(text):
 
     ``OFFSET`` gives ``(t_ns, dx_rad, dy_rad, sigma_rad)``, ``NOSIGNAL`` ``(t_ns,)``, ``HELLO`` and ``BYE`` ``()``.
 
-    >>> parse_line("OFFSET 12 -3.5 0.25 10")
-    ('OFFSET', (12, -3.5e-06, 2.5e-07, 1e-05))
+    >>> parse_line("OFFSET 12 -3.5 0.25 2")
+    ('OFFSET', (12, -3.5e-06, 2.5e-07, 2e-06))
     """
     if text == "HELLO camera 1":
         return "HELLO", ()

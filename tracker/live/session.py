@@ -88,8 +88,7 @@ SETPOINTS_DOC = {
     "lead_s": "how long before its time it was sent (the setpoint's time minus the send time)",
     "length_mm": "leg lengths sent, leg 1 first",
     "velocity_mm_s": "leg length rates sent (the plan's times the speed K)",
-    "revision": "which trajectory the setpoint is of: 0 the plan's, n the n-th a closed loop regenerated "
-                "(tracker track --corrections; /correction/regenerations)",
+    "revision": "0: the plan's setpoint; n: of the n-th regeneration of tracker track --corrections",
     "start_ns": "time of the first setpoint, ns since the Unix epoch (UTC, the controller's clock)",
     "speed": "the time compression K of the run (1: real time)",
 }

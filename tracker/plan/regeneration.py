@@ -49,7 +49,7 @@ TILT_MARGIN_RAD = 1e-6  # a regenerated sample's beam is on within the tilt limi
 def smoothstep(u):
     """Return ``(w, dw/du, d2w/du2)`` of the quintic smoothstep ``10 u^3 - 15 u^4 + 6 u^5``, ``u`` clipped to [0, 1].
 
-    >>> [round(float(v), 12) for v in np.concatenate(smoothstep(np.array([0.0, 0.5, 1.0])))]
+    >>> [round(float(v), 12) + 0.0 for v in np.concatenate(smoothstep(np.array([0.0, 0.5, 1.0])))]
     [0.0, 0.5, 1.0, 0.0, 1.875, 0.0, 0.0, 0.0, 0.0]
     """
     u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
