@@ -143,29 +143,44 @@ def _span(w, samples):
     return np.unique(np.append(np.arange(w.entry, last + 1, step), last))
 
 
-def scan_limits(w, index, offset_step_rad=OFFSET_STEP_RAD):
-    """Return the :class:`~tracker.plan.scan.ScanLimits` the legs leave a scan over tracked samples ``index``
-    (module docstring), or None when the track itself uses up a limit there."""
-    hexapod, limits = w.hexapod, w.hexapod.limits
-    first, last = int(index[0]), int(index[-1])
-    lo, hi = max(first - 2, 0), min(last + 3, len(w.time_ns))
-    legs = _legs(w.alpha_rad[lo:hi], w.beta_rad[lo:hi], hexapod)
-    h = 1.0 / w.rate_hz
+def legs_share(hexapod, station, commanded_enu, rate_enu, track_alpha_rad, track_beta_rad, rate_hz,
+               offset_step_rad=OFFSET_STEP_RAD):
+    """Return the :class:`~tracker.plan.scan.ScanLimits` the legs leave a scan about a track (module docstring),
+    or None when the track itself uses up a limit.
+
+    ``commanded_enu`` ``(M, 3)`` and ``rate_enu`` ``(M, 3)`` (rad/s): directions of the track where the legs'
+    sensitivity to an offset is taken, and their rates (:func:`~tracker.plan.acquisition.sky_frame`);
+    ``track_alpha_rad``, ``track_beta_rad`` ``(K,)``: the platform angles of the consecutive track samples the scan
+    overlays at ``rate_hz`` (their own leg speeds and accelerations by finite differences; the first one's
+    alpha chooses the branch of the offset directions' angles). A live loop scanning again about a new centre
+    calls it with the directions and angles it is about to command.
+    """
+    limits = hexapod.limits
+    legs = _legs(np.asarray(track_alpha_rad, dtype=float), np.asarray(track_beta_rad, dtype=float), hexapod)
+    h = 1.0 / rate_hz
     velocity = np.gradient(legs, h, axis=0, edge_order=2) if len(legs) > 2 else np.zeros_like(legs)
     acceleration = np.gradient(velocity, h, axis=0, edge_order=2) if len(legs) > 2 else np.zeros_like(legs)
-    g, p = w.sky_at(index)
-    along, cross = sky_frame(p.commanded_enu, line_of_sight_rate(g.position_enu_m, g.velocity_enu_m_s))
+    along, cross = sky_frame(commanded_enu, rate_enu)
     rows = []
     for axis in (along, cross):
-        plus = _angles(p.commanded_enu + math.tan(offset_step_rad) * axis, w.station, w.alpha_rad[first])
-        minus = _angles(p.commanded_enu - math.tan(offset_step_rad) * axis, w.station, w.alpha_rad[first])
+        plus = _angles(commanded_enu + math.tan(offset_step_rad) * axis, station, float(track_alpha_rad[0]))
+        minus = _angles(commanded_enu - math.tan(offset_step_rad) * axis, station, float(track_alpha_rad[0]))
         rows.append((_legs(*plus, hexapod) - _legs(*minus, hexapod)) / (2.0 * offset_step_rad))
     sensitivity = float(np.max(np.hypot(rows[0], rows[1])))  # m/rad: the largest leg rate per rad of offset
     speed = (LIMIT_MARGIN * limits.speed_max_m_s - float(np.max(np.abs(velocity)))) / sensitivity
     accel = (LIMIT_MARGIN * limits.acceleration_max_m_s2 - float(np.max(np.abs(acceleration)))) / sensitivity
     if speed <= 0.0 or accel <= 0.0:
         return None
-    return ScanLimits(speed, accel, 2.0 * math.pi * w.rate_hz / SAMPLES_PER_TURN)
+    return ScanLimits(speed, accel, 2.0 * math.pi * rate_hz / SAMPLES_PER_TURN)
+
+
+def scan_limits(w, index):
+    """:func:`legs_share` over tracked samples ``index`` of a :class:`ScanWindow` (and the samples between)."""
+    first, last = int(index[0]), int(index[-1])
+    lo, hi = max(first - 2, 0), min(last + 3, len(w.time_ns))
+    g, p = w.sky_at(index)
+    return legs_share(w.hexapod, w.station, p.commanded_enu, line_of_sight_rate(g.position_enu_m, g.velocity_enu_m_s),
+                      w.alpha_rad[lo:hi], w.beta_rad[lo:hi], w.rate_hz)
 
 
 def _lay(w, scan):
