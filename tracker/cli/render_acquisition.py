@@ -27,9 +27,12 @@ def acquisition_lines(summary):
 
 
 def with_acquisition(text, summary):
-    """Return ``tracker plan``'s text with the acquisition's lines before its last line (the file written)."""
+    """Return ``tracker plan``'s text with the acquisition's lines before its ``Wrote ...`` line (the file written,
+    whose path may hold anything, line feeds included), or after the text when it has none."""
     lines = acquisition_lines(summary)
     if not lines:
         return text
-    head, _, last = text.rpartition("\n")
-    return "\n".join([head] + lines + [last]) if head else "\n".join(lines + [last])
+    wrote = text.rfind("\nWrote ")
+    if wrote < 0:
+        return "\n".join([text] + lines)
+    return "\n".join([text[:wrote]] + lines) + text[wrote:]
