@@ -260,8 +260,12 @@ def test_the_command_line_without_and_with_the_scan(tmp_path, capsys):
     code, out, err = run(capsys, "plan", "--config", str(site), *args[3:], "--json")
     scan = json.loads(out)["acquisition"]["scan"]
     assert code == 0 and scan["planned"] and scan["pattern"] == "raster"
-    code, out, err = run(capsys, "plan", "--config", str(site), *args[3:], "--json", "--no-acquire")
-    assert code == 0 and not json.loads(out)["acquisition"]["scan"]["planned"]
+    from tracker.cli.main import build_parser
+    from tracker.cli.plan import configured
+
+    overridden = configured(build_parser().parse_args(["plan", "--config", str(site), "--no-acquire"]))
+    assert not overridden.acquisition.enabled and overridden.overrides == ("--no-acquire",)
+    assert "enabled = false" in overridden.to_toml()
 
 
 def test_an_ephemeris_fits_open_loop_on_a_calibrated_platform(tmp_path, capsys):

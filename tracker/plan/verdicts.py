@@ -128,6 +128,7 @@ def tracking_verdict(budget, time_ns, settings, actuator_tolerance_m):
                    f"{_fmt_urad(total[worst])} urad); {largest} decides it")
         to_hold = f"it would hold with {tolerated}" if tolerated else (
             "no camera noise, latency or actuator tolerance alone makes it hold")
+        verdict = f"{verdict}; {to_hold}"
     return {"holds": holds, "terms": {f"{name}_urad": _urad(peak) for name, peak in peaks.items()},
             "largest_term": f"{largest}_urad", "max_total_urad": _urad(float(total[worst])),
             "max_total_utc": iso_ns(int(time_ns[worst]), 3), "budget_urad": b * 1e6,
