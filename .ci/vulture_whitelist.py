@@ -56,3 +56,7 @@ OrbitSource  # a typing.Protocol: documentation of what a target provides
 
 # an enum member chosen by value: Encoding("protobuf") from [plan] encoding or --encoding (tracker.plan.trajectory)
 _.PROTOBUF
+
+# [acquisition] settings read by the closed loop (tracker track --corrections, issue 16's `loop` part)
+_.lost_after_s
+_.max_offset_age_s

@@ -85,7 +85,7 @@ def parts():
     import numpy as np
 
     from tracker.record.bulkwriter import BulkWriter
-    from tracker.record.channels import LEGS
+    from tracker.record.messages import LEGS
 
     n = 20000
     rng = np.random.default_rng(1)

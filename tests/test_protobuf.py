@@ -15,8 +15,8 @@ import pytest
 
 from tracker.exceptions import RecordingError
 from tracker.record.bulkwriter import BulkWriter
-from tracker.record.channels import MESSAGES
 from tracker.record.jsonlayout import Field
+from tracker.record.messages import MESSAGES
 from tracker.record.protobuf import descriptors
 from tracker.record.protobuf.descriptors import Message, message_classes, schema_bytes
 from tracker.record.protobuf.templates import PatchedMessages, varint_length
@@ -381,18 +381,18 @@ def test_varint_lengths():
 # ---------------------------------------------------------------- a new channel: one declaration, or a clear error
 
 def test_a_new_message_is_one_declaration(monkeypatch):
-    """A channel of tracker's own (issue 16's /acquisition/scan, say) is one Message in MESSAGES: the JSON Schema,
+    """A channel of tracker's own (a made-up /example/scan, say) is one Message in MESSAGES: the JSON Schema,
     the protobuf descriptor in the recording's schema, tracker.proto and both encoders follow from it."""
     from tracker.record import channels
 
-    scan = Message("tracker.AcquisitionScan", (Field("t_s", decimals=6), Field("offset_urad", size=2, decimals=3),
+    scan = Message("tracker.ExampleScan", (Field("t_s", decimals=6), Field("offset_urad", size=2, decimals=3),
                                                Field("pattern", "enum", choices=("spiral", "raster"))),
-                   {"fov_mrad": "float"}, {"offset_urad": "scan offset from the predicted track"}, "/acquisition/scan")
+                   {"fov_mrad": "float"}, {"offset_urad": "scan offset from the predicted track"}, "/example/scan")
     monkeypatch.setitem(channels.MESSAGES, scan.name, scan)
     assert channels.declared(scan.name, {"fov_mrad": 2.0}) is scan
     cls = message_classes(schema_bytes(channels.MESSAGES.values()))[scan.name]
     assert [f.name for f in cls.DESCRIPTOR.fields] == ["t_s", "offset_urad", "pattern", "fov_mrad"]
-    assert "message AcquisitionScan {" in descriptors.proto_text(channels.MESSAGES.values())
+    assert "message ExampleScan {" in descriptors.proto_text(channels.MESSAGES.values())
     columns = {"t_s": np.array([0.5]), "offset_urad": np.array([[1.25, -3.5]]), "pattern": np.array([1])}
     parsed = cls.FromString(bytes(encode_rows(scan, columns, {"fov_mrad": 2.0})[0]))
     assert (parsed.t_s, list(parsed.offset_urad), parsed.pattern, parsed.fov_mrad) == (0.5, [1.25, -3.5], 1, 2.0)
@@ -401,15 +401,15 @@ def test_a_new_message_is_one_declaration(monkeypatch):
 def test_an_undeclared_message_or_a_json_channel_in_a_protobuf_plan_is_an_error_that_names_it(monkeypatch, tmp_path):
     from tracker.record import channels
 
-    with pytest.raises(ValueError, match=r"tracker\.AcquisitionScan: not declared in tracker\.record\.channels"):
-        channels.declared("tracker.AcquisitionScan")
+    with pytest.raises(ValueError, match=r"tracker\.ExampleScan: not declared in tracker\.record\.messages"):
+        channels.declared("tracker.ExampleScan")
     with pytest.raises(ValueError, match=r"tracker\.HexapodLegs: constants \['x'\] are not the declared"):
         channels.declared("tracker.HexapodLegs", {"x": 1})
     with pytest.raises(ValueError, match=r"foxglove\.Nope: not one of Foxglove's protobuf schemas"):
         descriptors.foxglove_schema_bytes("foxglove.Nope")
-    json_channel = channels.Channel("/acquisition/scan", "tracker.AcquisitionScan", b"{}", np.zeros(1, np.int64),
+    json_channel = channels.Channel("/example/scan", "tracker.ExampleScan", b"{}", np.zeros(1, np.int64),
                                     lambda lo, hi, plain: [b"{}"], "1 Hz")
-    with pytest.raises(ValueError, match=r"/acquisition/scan: a json channel \(tracker\.AcquisitionScan\) in a "
+    with pytest.raises(ValueError, match=r"/example/scan: a json channel \(tracker\.ExampleScan\) in a "
                                          r"protobuf plan: declare its message"):
         channels._all_in("protobuf", [json_channel])
     assert channels._all_in("json", [json_channel]) == [json_channel]

@@ -353,7 +353,7 @@ def test_a_velocity_column_tampered_so_the_cubic_overshoots_the_stroke_is_refuse
 # -- the digest ------------------------------------------------------------------------------------
 
 def test_the_digest_decimals_are_those_of_the_legs_layout():
-    from tracker.record.channels import LEGS
+    from tracker.record.messages import LEGS
 
     decimals = {f.name: f.decimals for f in LEGS.fields}
     assert (decimals["length_mm"], decimals["velocity_mm_s"]) == (LENGTH_DECIMALS, VELOCITY_DECIMALS)

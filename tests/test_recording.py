@@ -418,7 +418,7 @@ def test_export_reads_the_new_recording(recording, tmp_path, capsys):
 
 
 def test_leg_members_are_the_recorded_fields():
-    from tracker.record.channels import LEGS
+    from tracker.record.messages import LEGS
 
     fields = {f.name: f for f in LEGS.fields}
     for name, (kind, size) in LEG_MEMBERS.items():

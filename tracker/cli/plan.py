@@ -51,6 +51,9 @@ def add_plan_options(parser):
     parser.add_argument("--encoding", choices=["json", "protobuf"],
                         help="message encoding of the recording: json (jsonschema) or protobuf (Foxglove's and "
                         "tracker's own protobuf schemas); default plan.encoding (json)")
+    parser.add_argument("--acquire", action=argparse.BooleanOptionalAction, default=None,
+                        help="start tracking with an acquire phase: a scan of the orbit's uncertainty region "
+                        "(default: acquisition.enabled)")
     parser.add_argument("--orbit-uncertainty", choices=["model", "history"],
                         help="the orbit term of the pointing budget: the [orbit_uncertainty] model, or a fit of the "
                         "element file's own history of the satellite (at least 3 epochs); default: "
@@ -73,6 +76,9 @@ def configured(args):
 
         config = config.overridden(f"--encoding {args.encoding}",
                                    plan=replace(config.plan, encoding=Encoding(args.encoding)))
+    if getattr(args, "acquire", None) is not None and args.acquire != config.acquisition.enabled:
+        config = config.overridden("--acquire" if args.acquire else "--no-acquire",
+                                   acquisition=replace(config.acquisition, enabled=args.acquire))
     return config
 
 
@@ -123,7 +129,8 @@ def make_plan(chosen, progress, interpolate=True):
     config, observation = chosen.config, chosen.observation
     hexapod = config.hexapod
     plan = plan_pass(observation, chosen.pass_, hexapod, config.pointing, config.plan, interpolate=interpolate,
-                     progress=progress, orbit_model=chosen.orbit_model, orbit_source=chosen.orbit_source)
+                     progress=progress, orbit_model=chosen.orbit_model, orbit_source=chosen.orbit_source,
+                     acquisition=config.acquisition)
     summary = summarize(plan, hexapod, config.station, chosen.element_set, chosen.pass_notes, earth=observation.earth)
     inputs = RecordingInputs(hexapod=hexapod, station=config.station, plan_settings=config.plan,
                              pointing_settings=config.pointing, element_set=chosen.element_set,
@@ -134,6 +141,7 @@ def make_plan(chosen, progress, interpolate=True):
 
 def run(args, out):
     from tracker.cli.render import dumps, plan_text
+    from tracker.cli.render_acquisition import with_acquisition
     from tracker.record.writer import write_plan
 
     chosen = choose(args, args.out)
@@ -154,7 +162,8 @@ def run(args, out):
         document["output"] = {"path": str(args.out), "bytes": size, "messages": counts}
         print(dumps(document), file=out)
     else:
-        print(plan_text(summary, config.limits.beta_max_rad, config.station, args.out, size, counts), file=out)
+        print(with_acquisition(plan_text(summary, config.limits.beta_max_rad, config.station, args.out, size, counts),
+                               summary), file=out)
     status = 0
     if (args.strict or args.strict_budget) and summary["violation_count"]:
         option = "--strict-budget" if args.strict_budget else "--strict"

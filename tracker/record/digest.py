@@ -5,7 +5,7 @@ can say whether the trajectory is the one the plan wrote. It is defined over the
 the bytes of the messages, so that it survives a change of message encoding: per message in log-time
 order, 13 little-endian int64 -- the log time in ns, then each leg's ``length_mm`` and
 ``velocity_mm_s`` times ``10**4`` rounded to the nearest integer (the fixed-decimal layout's scaled
-integers, :data:`tracker.record.channels.LEGS`: 4 decimals each) -- after the line
+integers, :data:`tracker.record.messages.LEGS`: 4 decimals each) -- after the line
 :data:`PREFIX`. The writer hashes the same scaled integers it writes; a reader gets each value back as
 the double nearest to ``k / 10**4``, whose product with ``10**4`` rounds back to ``k`` exactly (both
 well below 2**52), so writer and reader agree bit for bit.
@@ -27,7 +27,7 @@ PREFIX = b"tracker trajectory digest v1: log_time_ns, round(length_mm * 1e4) x 6
 DEFINITION = ("SHA-256 of the line '" + PREFIX.decode().strip() + "' and a newline, then per /hexapod/legs message in "
               "log-time order 13 little-endian int64: log_time_ns, round(length_mm_i * 1e4), round(velocity_mm_s_i "
               "* 1e4), legs 1..6")
-LENGTH_DECIMALS = VELOCITY_DECIMALS = 4  # those of /hexapod/legs (tracker.record.channels.LEGS)
+LENGTH_DECIMALS = VELOCITY_DECIMALS = 4  # those of /hexapod/legs (tracker.record.messages.LEGS)
 ROWS = 65536  # messages hashed at a time: the (n, 13) int64 block stays ~7 MB
 
 

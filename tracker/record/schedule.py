@@ -253,17 +253,10 @@ def write_schedule(path, schedule, hexapod, config, rate_hz, inputs=()):
     from tracker.linalg import quaternion_from_matrix
     from tracker.plan.motion import PHASES, Phase
     from tracker.plan.recheck import recheck_setpoints
-    from tracker.record.channels import (
-        ANGLES,
-        ANGLES_DOC,
-        CONDITION_CAP,
-        LEGS,
-        LEGS_DOC,
-        POINTING_CAP_MRAD,
-        layout_schema,
-    )
+    from tracker.record.channels import layout_schema
     from tracker.record.digest import DEFINITION, DEFINITION_KEY, DIGEST_KEY, trajectory_digest
     from tracker.record.jsonlayout import Layout
+    from tracker.record.messages import ANGLES, ANGLES_DOC, CONDITION_CAP, LEGS, LEGS_DOC, POINTING_CAP_MRAD
 
     motion = schedule_motion(schedule, hexapod.geometry, hexapod.limits, rate_hz)
     check = recheck_setpoints(motion["time_ns"], motion["length_m"], motion["velocity_m_s"], hexapod,

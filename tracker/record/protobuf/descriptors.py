@@ -4,7 +4,7 @@ A :class:`Message` declares one of tracker's messages once: its layout (:class:`
 list, the same as the JSON encoding's), the per-recording constants and their docs. From it come the JSON
 Schema (:func:`tracker.record.channels.layout_schema`), the protobuf descriptor (:func:`message_proto`), the
 vectorised encoder and decoder (:mod:`tracker.record.protobuf.wire`) and the text of ``tracker.proto``
-(:func:`proto_text`); a new channel is one declaration in :data:`tracker.record.channels.MESSAGES`.
+(:func:`proto_text`); a new channel is one declaration in :data:`tracker.record.messages.MESSAGES`.
 
 The protobuf form of a field (proto3; field numbers are the layout's order from 1, then the constants, so
 a field is only ever *added at the end*: ``tests/test_protobuf.py`` compiles the shipped ``tracker.proto``
@@ -223,6 +223,6 @@ def shipped_proto_text():
 
 
 if __name__ == "__main__":  # pragma: no cover - the way to regenerate tracker.proto
-    from tracker.record.channels import MESSAGES
+    from tracker.record.messages import MESSAGES
 
     print(proto_text(MESSAGES.values()), end="")
