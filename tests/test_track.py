@@ -61,6 +61,8 @@ def planned(pass_file):
 def sim_for(trajectory, faults=(), **options):
     """A ControllerSim on an ephemeral port whose legs start at the trajectory's entry pose."""
     settings = dict(initial_length_mm=trajectory.length_mm[0], lag_s=LAG_S, **FAST)
+    if not faults:  # a run whose subject is not the watchdog: a loaded machine may starve the client 0.7 s
+        settings["watchdog_ms"] = 3000
     settings.update(options)
     return ControllerSim("127.0.0.1", port=0, faults=faults, **settings)
 
@@ -754,11 +756,28 @@ def test_no_controller_at_the_address_is_one_line_and_exit_2(clean_recording, ca
     assert code == 2
     assert len(error_lines(err)) == 1 and words in error_lines(err)[0], err
     assert "Traceback" not in err
-    topics, metadata = read(out)  # the recording is finalised all the same
-    record = track_record(metadata)
-    assert record["exit_status"] == 2 and record["result"]["reason"] == "error"
-    assert record["controller_name"] is None and topics["/controller/setpoints"] == []
-    assert len(topics["/hexapod/legs"]) == 100
+    # nothing ran: nothing is written (before: a recording of 0 setpoints replaced whatever --out held)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith("none.mcap")]  # no file, no .partial
+    assert f"Nothing written to {out}" in stdout
+
+
+def test_track_never_replaces_another_pass_or_a_live_run_without_overwrite(clean_recording, pass_file, capsys,
+                                                                          tmp_path):
+    """`track` to an address where nothing listened replaced --out (a rehearsal of another pass, 70,200 messages)
+    with a 0-setpoint file; and --out holding another pass's recording was replaced without a word."""
+    out = tmp_path / "held.mcap"
+    other = tmp_path / "other.mcap"
+    assert run(capsys, "plan", "--start", "2026-12-14T00:00:00Z", "--rate", "2", "--out", str(other))[0] == 0
+    where = f"127.0.0.1:{free_port()}"
+    cases = [(other, clean_recording, [], "another pass"), (clean_recording, clean_recording, [], "not a recording of"),
+             (pass_file, pass_file, ["--force"], "refused the connection"),  # the same pass's plan: may be replaced
+             (other, clean_recording, ["--overwrite"], "refused the connection")]
+    for held, replayed, more, words in cases:
+        out.write_bytes(held.read_bytes())
+        code, _, err = run(capsys, "track", "--replay", str(replayed), *REPLAY_CONFIG, "--controller", where,
+                           "--rehearse", "--out", str(out), *more)
+        assert code == 2 and words in err and out.read_bytes() == held.read_bytes(), (held, more, err)
+        assert "--overwrite" in err or words == "refused the connection"
 
 
 def test_a_controller_that_closes_mid_batch_is_reconnected(clean_recording, capsys, tmp_path):
@@ -952,7 +971,7 @@ def test_a_refused_token_is_exit_2_in_one_line(clean_recording, capsys, tmp_path
     assert code == 2 and len(error_lines(err)) == 1 and words in error_lines(err)[0], err
     assert (given is None or given not in err + stdout) and TOKEN not in err + stdout
     assert verbs == ["HELLO", "BYE"]  # never ours: no STOP
-    assert track_record(read(out)[1])["exit_status"] == 2
+    assert not out.exists()  # refused at HELLO: nothing ran, nothing is written
 
 
 @pytest.mark.parametrize("text, words", [

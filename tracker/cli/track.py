@@ -8,8 +8,9 @@ Exit status: 0 the controller executed every setpoint; 1 it faulted, refused, st
 protocol or was lost (its last state on stderr); 130 / 143 on SIGINT / SIGTERM (after STOP and BYE);
 2 a user error: a bad option, a plan that violates a limit (without ``--force``), a replay file that
 is not a recording, or an address where no controller answers HELLO (it does not resolve, refuses
-the connection, does not reply, or replies garbage). The recording (``--out``) is written whenever
-streaming was attempted, whatever the ending (SIGINT and SIGTERM included).
+the connection, does not reply, or replies garbage). The recording (``--out``) is written whenever a
+controller answered, whatever the ending (SIGINT, SIGTERM and SIGHUP included); with none, nothing is
+written and a file already there is left as it was.
 """
 
 import math
@@ -41,7 +42,10 @@ def add_parser(verbs):
                        help=f"a dry run: shift the trajectory to start S seconds from now (default {REHEARSE_S:g})")
     track.add_argument("--speed", metavar="K", type=float, default=1.0,
                        help="compress time K-fold (velocities times K), for tests and rehearsals (default 1)")
-    track.add_argument("--out", metavar="FILE", default="track.mcap", help="MCAP file to write (default track.mcap)")
+    track.add_argument("--out", metavar="FILE", default="track.mcap", help="MCAP file to write (default track.mcap); "
+                       "a recording of another pass or of a live run there is refused unless --overwrite")
+    track.add_argument("--overwrite", action="store_true",
+                       help="replace --out even if it holds another pass's recording or a live run")
     track.add_argument("--force", action="store_true", help="stream a trajectory that violates a limit")
     track.add_argument("--lead-s", metavar="S", type=float, default=2.0,
                        help="setpoints kept buffered ahead of execution (default 2; at most the capacity)")
@@ -234,8 +238,14 @@ def run(args, out):
         except (SetpointsError, RecordingError) as exc:
             raise RecordingError(f"{args.replay}: {exc}") from None
         replayed = _replay_checks(args, recording, hexapod)
+        if not args.overwrite:
+            _keep_other_recordings(args.out, args.replay)
     else:
         chosen = choose(args, args.out)
+        if not args.overwrite:
+            from tracker.cli.plan import _keep_other_recordings as keep
+
+            keep(args.out, chosen.pass_)
         progress = Progress("planning")
         try:
             plan, summary, inputs = make_plan(chosen, progress)
@@ -308,10 +318,32 @@ def run(args, out):
                 view.close()
             status = _exit_status(result, interrupt)
             end = {} if loop is None else {"corrections": loop.summary()}
-            counts = recording.close(lambda written: {"track": metadata_record(dict(
-                track_end(track, recorder, result, status, written), **end))})
+            if status == 2:  # no controller spoke the protocol: nothing ran, and --out keeps what it held
+                recording.discard()
+                counts = None
+            else:
+                counts = recording.close(lambda written: {"track": metadata_record(dict(
+                    track_end(track, recorder, result, status, written), **end))})
     report(args, out, result, recorder, timeline, counts, status, token, end.get("corrections"))
     return status
+
+
+def _keep_other_recordings(out, replay):
+    """Refuse, before any motion, an ``--out`` whose recording a run of the replayed pass would destroy: a live
+    run, another pass's plan, a file that is not tracker's (the replayed file's own pass, when it says one)."""
+    from tracker.exceptions import OutputError, RecordingError
+    from tracker.record.identity import recorded_pass, replacing_loses
+
+    try:
+        held = recorded_pass(replay)
+        lost = replacing_loses(out, held.satellite, held.catalog_number, held.rise_utc, held.set_utc)
+    except RecordingError:  # a replayed file without tracker's pass summary: any recording there is another's
+        import datetime as dt
+
+        never = dt.datetime(1, 1, 1, tzinfo=dt.timezone.utc)
+        lost = replacing_loses(out, "", -1, never, never)
+    if lost:
+        raise OutputError(f"--out {out} {lost}: give another --out, or --overwrite to replace it")
 
 
 def _iso(ns):

@@ -80,7 +80,7 @@ def report(args, out, result, recorder, timeline, counts, status, token, correct
     from tracker.cli.render import dumps
     from tracker.live.stream import describe
 
-    size = os.path.getsize(args.out) if os.path.isfile(args.out) else None
+    size = os.path.getsize(args.out) if counts is not None and os.path.isfile(args.out) else None
     tracking = recorder.tracking_summary()
     if result is not None and result.reason in ("fault", "error", "lost") and result.status is not None:
         warn([f"the controller's last state: {describe(result.status)}"], "error")
@@ -95,7 +95,7 @@ def report(args, out, result, recorder, timeline, counts, status, token, correct
                          "shift_ns": timeline.shift_ns},
             "setpoints": len(recorder.setpoints),
             "tracking_error": tracking,
-            "output": {"path": str(args.out), "bytes": size, "messages": counts},
+            "output": {"path": str(args.out), "bytes": size, "messages": counts, "written": counts is not None},
         }
         if corrections is not None:
             document["corrections"] = corrections
@@ -122,6 +122,10 @@ def report(args, out, result, recorder, timeline, counts, status, token, correct
         from tracker.cli.track_loop import describe as describe_corrections
 
         lines += describe_corrections(corrections)
+    if counts is None:
+        lines.append(f"Nothing written to {args.out}: no controller answered.")
+        print("\n".join(lines), file=out)
+        return
     total = sum(counts.values())
     lines.append(f"Wrote {args.out} ({size / 1e6:.2f} MB, " if size is not None else f"Wrote {args.out} (")
     lines[-1] += f"{total} messages: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + ")."
