@@ -34,13 +34,27 @@ CALIBRATED = {"error_budget": "base_radius_mm = 0.0\nplatform_radius_mm = 0.0\n"
                               "platform_joint_angle_mrad = [0, 0, 0, 0, 0, 0]"}
 
 
-def _config(extra="", tables=None):
-    text = DESIGNED.read_text()
-    for table, body in (tables or {}).items():  # replace a whole table of the designed file
-        head = text.index(f"[{table}]")
+def _with_tables(text, tables):
+    """``text`` with each ``{table: body}`` replacing that whole table (added when the file has none)."""
+    for table, body in tables.items():
+        head = text.find(f"\n[{table}]\n")
+        if head < 0:
+            text += f"\n[{table}]\n{body}\n"
+            continue
         tail = text.find("\n[", head + 1)
-        text = text[:head] + f"[{table}]\n{body}\n" + (text[tail:] if tail >= 0 else "")
-    return parse_config(text + extra, "test.toml", DESIGNED.parent)
+        text = text[:head] + f"\n[{table}]\n{body}\n" + (text[tail:] if tail >= 0 else "")
+    return text
+
+
+def _config(extra="", tables=None):
+    """The designed platform with ``tables`` replaced and ``extra`` (whole tables, e.g. ``[acquisition]``) in place
+    of the file's own tables of the same name."""
+    import re
+
+    tables = dict(tables or {})
+    for match in re.finditer(r"^\[([a-z_]+)\]\n((?:(?!\[).*\n?)*)", extra.strip() + "\n", re.M):
+        tables[match.group(1)] = match.group(2).strip()
+    return parse_config(_with_tables(DESIGNED.read_text(), tables), "test.toml", DESIGNED.parent)
 
 
 def _world(config, element_set=None):
@@ -256,7 +270,7 @@ def test_the_command_line_without_and_with_the_scan(tmp_path, capsys):
     assert text.rstrip().splitlines()[-1].startswith("Wrote ") and "/acquisition/scan " in text
     # the configuration's switch is the same as the option, and --no-acquire overrides it
     site = tmp_path / "site.toml"
-    site.write_text(DESIGNED.read_text() + "\n[acquisition]\nenabled = true\npattern = \"raster\"\n")
+    site.write_text(_with_tables(DESIGNED.read_text(), {"acquisition": "enabled = true\npattern = \"raster\""}))
     code, out, err = run(capsys, "plan", "--config", str(site), *args[3:], "--json")
     scan = json.loads(out)["acquisition"]["scan"]
     assert code == 0 and scan["planned"] and scan["pattern"] == "raster"

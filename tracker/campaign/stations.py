@@ -42,6 +42,7 @@ class StationSetup:
     config_toml: str
     config_source: str
     where: str  # FILE:LINE of its [[station]] header
+    acquisition: object = None  # tracker.plan.acquisition.AcquisitionSettings (the plan's verdicts and scan)
 
 
 _HEADER = re.compile(r"^\s*\[\[\s*station\s*\]\]\s*(#.*)?$")

@@ -226,7 +226,7 @@ def run_plan(context, job):
     warning = None if source.kind == "OEM" else check_age(source, found.culmination_utc, setup.orbit, True)
     notes = ([warning] if warning else []) + list(job.notes)
     plan = plan_pass(observation, planned, setup.hexapod, setup.pointing, setup.plan, orbit_model=model,
-                     orbit_source=phrase)
+                     orbit_source=phrase, acquisition=setup.acquisition)
     summary = summarize(plan, setup.hexapod, setup.station, source, notes, earth=observation.earth)
     inputs = RecordingInputs(hexapod=setup.hexapod, station=setup.station, plan_settings=setup.plan,
                              pointing_settings=setup.pointing, element_set=source,

@@ -136,7 +136,7 @@ def _setups(stations, args):
                                     earth=config.earth,
                                     ephemeris_sigma_m=config.orbit_uncertainty_source.ephemeris_sigma_m,
                                     config_toml=config.to_toml(), config_source=config.described_source(),
-                                    where=where), config))
+                                    where=where, acquisition=config.acquisition), config))
     return setups
 
 
