@@ -51,6 +51,7 @@ import threading
 import time
 
 from tracker.exceptions import ConfigError
+from tracker.live.lines import NO_LINE, LineBuffer
 
 MAX_LINE_BYTES = 256  # including the terminator
 MAX_TIME_NS = 2**63 - 1
@@ -139,14 +140,14 @@ def _time(text):
     return value
 
 
-class _Connection:
+class _Connection(LineBuffer):
     def __init__(self, sock, peer, number, camera):
+        super().__init__()
         self.sock, self.peer, self.number = sock, peer, number
         self.camera = camera  # False: a second connection, refused at its first line
         self.opened_s = time.monotonic()
         self.hello = False
-        self.inbox, self.outbox = bytearray(), bytearray()
-        self.discarding = False
+        self.outbox = bytearray()
         self.errors = 0  # error replies in a row
         self.closing = None  # why, once the last reply is out
 
@@ -289,17 +290,9 @@ class CorrectionsServer:
             return
         conn.inbox += data
         while conn in self._connections and conn.closing is None:
-            newline = conn.inbox.find(b"\n")
-            if newline < 0:
-                if len(conn.inbox) >= MAX_LINE_BYTES:  # read on to its end, then one SYNTAX
-                    conn.discarding = True
-                    conn.inbox.clear()
+            raw = conn.next_line(MAX_LINE_BYTES)  # None: a line too long (one SYNTAX)
+            if raw is NO_LINE:
                 break
-            raw = bytes(conn.inbox[:newline + 1])
-            del conn.inbox[:newline + 1]
-            if conn.discarding:
-                conn.discarding = False
-                raw = None
             self._answer(conn, raw)
         if conn in self._connections:
             self._flush(conn)

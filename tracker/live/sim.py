@@ -39,6 +39,7 @@ from tracker.exceptions import ConfigError
 from tracker.live.controller import ControllerCore, Session
 from tracker.live.eventlog import BoundedLog
 from tracker.live.faults import FAULT_KINDS, Fault, parse_fault
+from tracker.live.lines import NO_LINE, LineBuffer
 from tracker.live.protocol import (
     DEFAULT_PORT,
     MAX_AUTH_FAILURES,
@@ -65,15 +66,14 @@ ACCEPT_PAUSE_S = 0.1  # no descriptor even in reserve: accepting waits this long
 _OUT_OF_DESCRIPTORS = (errno.EMFILE, errno.ENFILE, errno.ENOBUFS, errno.ENOMEM)
 
 
-class _Connection:
+class _Connection(LineBuffer):
     def __init__(self, sock, peer):
+        super().__init__()
         self.sock = sock
         self.peer = peer
         self.session = Session()
         self.opened_s = time.monotonic()
-        self.inbox = bytearray()
         self.outbox = bytearray()
-        self.discarding = False  # inside an overlong line: drop bytes up to its newline
         self.overflow = False  # beyond the cap: one line read (STOP carried out), then closed
 
 
@@ -381,19 +381,9 @@ class ControllerSim:
             return False
         conn.inbox += data
         while conn in self._connections and not self._stalled and not conn.session.closing:
-            newline = conn.inbox.find(b"\n")
-            if newline < 0:
-                if len(conn.inbox) >= MAX_LINE_BYTES:  # keep reading to its end, then answer SYNTAX
-                    conn.discarding = True
-                    conn.inbox.clear()
+            raw = conn.next_line(MAX_LINE_BYTES)  # None: a line too long (answered SYNTAX)
+            if raw is NO_LINE:
                 break
-            raw = bytes(conn.inbox[:newline + 1])
-            del conn.inbox[:newline + 1]
-            if conn.discarding:
-                conn.discarding = False
-                raw = None
-            elif len(raw) > MAX_LINE_BYTES:
-                raw = None
             if conn.overflow:
                 self._overflow_line(conn, raw)
                 return True
