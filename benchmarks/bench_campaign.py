@@ -98,10 +98,13 @@ def cluster(folder):
     while not (file.exists() and file.stat().st_size):
         time.sleep(0.05)
     address = json.loads(file.read_text())["address"]
+    from tracker.cli import BLAS_THREADS
+
+    env = dict(BLAS_THREADS, **os.environ)  # one BLAS thread a worker, as tracker's own processes have
     for _ in range(2):
         processes.append(subprocess.Popen([sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
                                            "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1",
-                                           "--local-directory", str(folder)], cwd=folder,
+                                           "--local-directory", str(folder)], cwd=folder, env=env,
                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     from dask.distributed import Client
 
