@@ -1,8 +1,9 @@
 """Issue 16's acceptance, compressed: ``tracker controller-sim``, ``tracker camera-sim --time-bias-s 0.5
 --cross-track-m 300`` and ``tracker track --rehearse --corrections``, three real processes over loopback, on the
 designed platform (tests/data/loop-short-pass.toml: the shipped pass above 55 deg, the camera at 5 frames a second
-of the pass) at twice real time; the camera's rate, its latency and the actuators' lag are compressed with it
-(tests/loop_rig.py), the lead is 2 s of the pass. The full-size run is ``benchmarks/bench_loop.py``.
+of the pass) in real time (at twice real time, the regeneration's own cost on a loaded machine, up to 0.9 s, ate
+into the 5 s after lock: a full suite failed once so); the lead is 2 s. The full-size run is
+``benchmarks/bench_loop.py``.
 
 The residual is the camera's ``/pointing/residual`` (true minus pointed from the legs the controller reached) and,
 independently of the camera, the STATUS lengths of the track recording through forward kinematics against
@@ -20,7 +21,7 @@ from bench_loop import figures  # noqa: E402
 from tests.loop_rig import run_loop  # noqa: E402
 
 CONFIG = str(Path(__file__).parent / "data" / "loop-short-pass.toml")
-SPEED = 2.0
+SPEED = 1.0  # real time: at 2x the regeneration under a loaded CI machine (0.9 s) ate the 5 s after lock
 
 
 @pytest.fixture(scope="module")
