@@ -420,7 +420,7 @@ def test_each_fault_is_handled_and_the_recording_finalised(pass_file, planned, c
         assert topics["/controller/status"][-1][1]["fault"] == "LIMIT" and commands[-1] == "BYE"
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP], ids=["SIGINT", "SIGTERM", "SIGHUP"])
 def test_a_signal_stops_the_controller_and_finalises_the_recording(pass_file, planned, tmp_path, signum):
     out = tmp_path / "interrupted.mcap"
     with sim_for(planned) as sim:
