@@ -60,3 +60,4 @@ _.PROTOBUF
 # [acquisition] settings read by the closed loop (tracker track --corrections, issue 16's `loop` part)
 _.lost_after_s
 _.max_offset_age_s
+pytest_collection_modifyitems  # a pytest hook (tests/conftest.py): pytest calls it by name
