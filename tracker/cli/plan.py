@@ -146,7 +146,7 @@ def run(args, out):
 
     chosen = choose(args, args.out)
     if not args.overwrite:
-        _keep_other_recordings(args.out, chosen.pass_)
+        keep_other_recordings(args.out, chosen.pass_)
     config = chosen.config
     progress = Progress("planning")
     try:
@@ -178,7 +178,7 @@ def run(args, out):
     return status
 
 
-def _keep_other_recordings(out, pass_):
+def keep_other_recordings(out, pass_):
     """Refuse, before planning, an ``--out`` whose recording this plan would destroy (another pass's, a live run's)."""
     from tracker.exceptions import OutputError
     from tracker.record.identity import replacing_loses

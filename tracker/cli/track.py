@@ -239,13 +239,13 @@ def run(args, out):
             raise RecordingError(f"{args.replay}: {exc}") from None
         replayed = _replay_checks(args, recording, hexapod)
         if not args.overwrite:
-            _keep_other_recordings(args.out, args.replay)
+            _keep_other_recordings_of_replay(args.out, args.replay)
     else:
         chosen = choose(args, args.out)
         if not args.overwrite:
-            from tracker.cli.plan import _keep_other_recordings as keep
+            from tracker.cli.plan import keep_other_recordings
 
-            keep(args.out, chosen.pass_)
+            keep_other_recordings(args.out, chosen.pass_)
         progress = Progress("planning")
         try:
             plan, summary, inputs = make_plan(chosen, progress)
@@ -328,7 +328,7 @@ def run(args, out):
     return status
 
 
-def _keep_other_recordings(out, replay):
+def _keep_other_recordings_of_replay(out, replay):
     """Refuse, before any motion, an ``--out`` whose recording a run of the replayed pass would destroy: a live
     run, another pass's plan, a file that is not tracker's (the replayed file's own pass, when it says one)."""
     from tracker.exceptions import OutputError, RecordingError
