@@ -250,11 +250,12 @@ class _Columns:
         protobuf layout reads them too (an enum per row)."""
         if getattr(template, "decodes_strings", False):
             targets = {name: self.arrays[name][low:high] for name in self.members}
-            if template.decode(rows, self.members, out=targets) is None:
+            words = {}
+            if template.decode(rows, self.members, out=targets, words=words) is None:
                 return False
             for name, (kind, _) in self.members.items():
                 if kind == "str":
-                    self._check_words(name, set(np.unique(targets[name]).tolist()))
+                    self._check_words(name, words[name])
             return True
         numeric = {name: m for name, m in self.members.items() if m[0] != "str"}
         targets = {name: self.arrays[name][low:high] for name in numeric}
@@ -431,7 +432,7 @@ def _put_chunk(out, records, channel, index, templates, path):
         return None
     if offsets.max() + _MESSAGE_HEADER.itemsize > len(records) or offsets.min() < 0:
         raise RecordingError(f"{path}: a message index points outside its chunk")
-    header = records[offsets[:, None] + np.arange(_MESSAGE_HEADER.itemsize)].view(_MESSAGE_HEADER)[:, 0]
+    header = _items(records, offsets, _MESSAGE_HEADER.itemsize).view(_MESSAGE_HEADER)
     lengths = header["length"].astype(np.int64) - (2 + 4 + 8 + 8)
     if (np.any(header["opcode"] != 0x05) or np.any(header["channel"] != channel) or np.any(lengths < 0)
             or np.any(offsets + _MESSAGE_HEADER.itemsize + lengths > len(records))):
@@ -481,20 +482,24 @@ def _json_objects(payloads, out):
 _DIGITS_AS_ZERO = bytes.maketrans(b"123456789-", b"000000000 ")  # a row's shape, whatever its numbers
 
 
+def _items(records, starts, width):
+    """``(n,)`` items of ``width`` bytes (numpy void): ``records[starts[i]:starts[i] + width]`` in item i, every
+    one inside ``records``. One fancy index of a view of every ``width`` bytes window as one item: a memcpy
+    per row (a ``(n, width)`` uint8 index copies byte by byte, four times slower at a row of 651 bytes)."""
+    windows = np.ndarray((len(records) - width + 1,), dtype=np.dtype((np.void, width)), buffer=records,
+                         strides=(1,))
+    return windows[starts]
+
+
 def _gather(records, starts, length, width):
     """Return ``(n, width)`` uint8 with ``records[starts[i]:starts[i] + length]`` in row i (``width >= length``;
-    the bytes after are whatever follows in ``records``, or zeros at its end).
-
-    One fancy index of the ``width``-byte sliding windows of the chunk: a copy per row in C.
-    """
-    from numpy.lib.stride_tricks import sliding_window_view
-
+    the bytes after are whatever follows in ``records``, or zeros at its end)."""
     inside = starts <= len(records) - width
     if inside.all():
-        return sliding_window_view(records, width)[starts]
+        return _items(records, starts, width).view(np.uint8).reshape(len(starts), width)
     rows = np.zeros((len(starts), width), dtype=np.uint8)
     if inside.any():
-        rows[inside] = sliding_window_view(records, width)[starts[inside]]
+        rows[inside] = _items(records, starts[inside], width).view(np.uint8).reshape(-1, width)
     for i in np.flatnonzero(~inside).tolist():
         rows[i, :length] = records[starts[i]:starts[i] + length]
     return rows

@@ -191,8 +191,11 @@ class RowLayout:
             mask[start:stop] = 0x80 if varint_bytes else 0  # a varint byte's continuation bit is structure
         expected = np.zeros(self.width, dtype=np.uint8)
         expected[:len(row)] = np.frombuffer(row, dtype=np.uint8)
-        self._mask = mask.view("<u8")
-        self._expected = expected.view("<u8") & self._mask
+        mask, expected = mask.view("<u8"), expected.view("<u8") & mask.view("<u8")
+        # only the 64-bit words that hold structure are compared (a quarter of a leg row's): the doubles' words
+        # are all value, whatever they hold
+        self._words = np.flatnonzero(mask)
+        self._mask, self._expected = mask[self._words], expected[self._words]
 
     @classmethod
     def of(cls, row, message, full_name):
@@ -240,18 +243,20 @@ class RowLayout:
     def fits(self, rows):
         """True when every row of ``rows`` (``(n, width)`` uint8, ``width`` at least :attr:`width`) has this
         structure: the same bytes but the values', and every value's varint bytes one byte long."""
-        words = np.ascontiguousarray(rows[:, :self.width]).view("<u8")
-        return not ((words & self._mask) ^ self._expected).any()
+        words = np.ascontiguousarray(rows[:, :self.width]).view("<u8")[:, self._words]
+        words &= self._mask
+        return np.array_equal(words, np.broadcast_to(self._expected, words.shape))
 
     def constant(self, name):
         """The value of the string member ``name`` (a constant of the structure)."""
         return self.members[name][2].decode("utf-8", "replace")
 
-    def decode(self, rows, wanted, out=None):
+    def decode(self, rows, wanted, out=None, words=None):
         """Return ``{name: array}`` of the ``wanted`` members (``{name: (kind, size)}``, kind "float", "int",
         "bool" or "str"; size 0 for a scalar) of every row of ``rows`` (which :meth:`fits`): ``(n,)`` or
         ``(n, size)`` arrays (an enum's as its choices' words), written into ``out`` when given. None when
-        a member is missing or of another shape (then decode the rows with :func:`decode_messages`)."""
+        a member is missing or of another shape (then decode the rows with :func:`decode_messages`).
+        ``words`` (a dict), when given, gets the set of words each string member holds."""
         n = len(rows)
         if out is None:
             out = {name: np.empty((n, size) if size else n, dtype={"float": np.float64, "int": np.int64,
@@ -266,23 +271,43 @@ class RowLayout:
                 if kind != "str" or size:
                     return None
                 out[name][:] = self.constant(name)
+                if words is not None:
+                    words[name] = {self.constant(name)} if n else set()
                 continue
             if member[1] != size or (kind == "str") != (have == "enum") or (kind != "str" and kind != have):
                 return None
             count, start = max(member[1], 1), member[2]
-            block = rows[:, start:start + count * _WIDTH[have]]
-            if have in _DTYPE:
-                values = np.ascontiguousarray(block).view(_DTYPE[have])
-            elif have == "bool":
+            target = out[name]
+            if have == "float" and target.dtype == np.float64 and target.flags.c_contiguous:
+                # the doubles' bytes as they are, one copy of ``8 * count`` bytes a row (no unaligned loads)
+                size = 8 * count
+                target.reshape(n, count).view(f"V{size}")[:, 0] = _column(rows, start, f"V{size}", ())
+                continue
+            block = _column(rows, start, "u1" if have in ("bool", "enum") else _DTYPE[have],
+                            (count,) if member[1] else ())
+            if have == "bool":
                 values = block != 0
-            else:
+            elif have == "enum":
                 choices = member[3]
                 if block.size and int(block.max()) >= len(choices):
                     return None  # a value the enum does not name: the library's route says which
-                values = np.array(choices)[block]
-            target = out[name]
+                values = np.asarray(choices)[block]
+                if words is not None:
+                    words[name] = {choices[k] for k in np.flatnonzero(np.bincount(block.ravel(),
+                                                                                  minlength=len(choices)))}
+            else:
+                values = block
             target[...] = values.reshape(target.shape)
         return out
+
+
+def _column(rows, start, dtype, shape):
+    """The values of type ``dtype`` (``shape`` of them, ``()`` for one) at byte ``start`` of every row of
+    ``rows`` (``(n, width)`` uint8, C-contiguous): a strided view, no copy."""
+    rows = np.ascontiguousarray(rows)
+    item = np.dtype(dtype)
+    return np.ndarray((len(rows),) + shape, dtype=item, buffer=rows, offset=start,
+                      strides=(rows.strides[0],) + ((item.itemsize,) if shape else ()))
 
 
 def decode_messages(message_class, payloads, members):
