@@ -144,10 +144,15 @@ def parse(opcode, content):
     raise BadRecord(f"no parser for opcode 0x{opcode:02x}")
 
 
-def decode_chunk(path, offset, content):
+def decode_chunk(path, offset, content, out=None):
     """Return ``(records, message_start_time, message_end_time)``: the uncompressed records (bytes) of the
     Chunk record at byte ``offset`` whose content is ``content``, every bound and CRC checked (module
-    docstring). Raises :class:`RecordingError` ``"FILE: chunk at byte N: ..."``."""
+    docstring). Raises :class:`RecordingError` ``"FILE: chunk at byte N: ..."``.
+
+    ``out``: a function of the declared size (called once the size is known to be within the bounds)
+    that returns a writable uint8 array of at least that size, to decompress a zstd frame that states its
+    size into (then ``records`` is a memoryview of its first bytes): a reader of many chunks reuses a few
+    such buffers instead of touching fresh memory for each chunk (a page fault per 4 KiB)."""
     where = f"{path}: chunk at byte {offset}"
     f = Fields(content)
     try:
@@ -167,7 +172,7 @@ def decode_chunk(path, offset, content):
         if size > MAX_CHUNK_BYTES:
             raise RecordingError(f"{where}: declares {size} bytes uncompressed, over the {MAX_CHUNK_BYTES} "
                                  "tracker reads in one chunk (refused before decompressing)")
-        records = _decompress(where, compression, body, size)
+        records = _decompress(where, compression, body, size, out)
     if len(records) != size:
         raise RecordingError(f"{where}: decompresses to {len(records)} bytes, its header says {size}")
     if crc and crc32(records) != crc:
@@ -176,8 +181,9 @@ def decode_chunk(path, offset, content):
     return records, start, end
 
 
-def _decompress(where, compression, body, size):
-    """At most ``size + 1`` bytes of ``body`` decompressed (one more tells "longer than declared")."""
+def _decompress(where, compression, body, size, out=None):
+    """At most ``size + 1`` bytes of ``body`` decompressed (one more tells "longer than declared"); into
+    ``out`` (:func:`decode_chunk`) when it can."""
     try:
         if compression == "zstd":
             import zstandard
@@ -188,6 +194,8 @@ def _decompress(where, compression, body, size):
                     if content_size != size:
                         raise RecordingError(f"{where}: its zstd frame holds {content_size} bytes, the chunk says "
                                              f"{size}")
+                    if out is not None:
+                        return _zstd_into(body, memoryview(out(size))[:size])
                     return zstandard.ZstdDecompressor().decompress(body)  # exactly content_size
                 # no content size in the frame (a streaming writer): read at most size + 1 bytes of its output
                 reader = zstandard.ZstdDecompressor().stream_reader(bytes(body), read_across_frames=True)
@@ -215,6 +223,20 @@ def _decompress(where, compression, body, size):
     except MemoryError:
         raise RecordingError(f"{where}: not enough memory to decompress its {size} bytes") from None
     raise RecordingError(f"{where}: compression {compression!r} is not supported (zstd, lz4 or none)")
+
+
+def _zstd_into(body, view):
+    """Decompress the zstd frame ``body`` into ``view`` (as many bytes as it has); return the filled part."""
+    import zstandard
+
+    reader = zstandard.ZstdDecompressor().stream_reader(body)
+    filled = 0
+    while filled < len(view):
+        n = reader.readinto(view[filled:])
+        if not n:
+            break
+        filled += n
+    return view[:filled]
 
 
 def _walk(records, where):

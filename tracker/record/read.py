@@ -12,11 +12,12 @@ itself: it finds the leg and angle messages of each chunk through the chunk's me
 and when a chunk's rows of a channel all have one length and the structure of the first row (the
 writer's fixed layout, :mod:`tracker.record.jsonlayout`), it decodes them by columns with numpy
 (:class:`~tracker.record.jsonlayout.RowTemplate`); other rows go through ``json.loads``, chunk by
-chunk. One thread reads and decompresses a chunk ahead, :data:`DECODE_THREADS` decode rows (numpy
-releases the GIL in its loops), each into its own places of output arrays allocated once from the
-message indexes' counts. The plain route (``fast=False``, :mod:`tracker.record.plainread`) is
-mcap's own reader and ``json.loads``: an independent second route for the tests, which trusts chunk
-sizes as mcap does. ``benchmarks/bench_read.py`` measures both.
+chunk. The main thread walks the file, :data:`WORKERS` threads decompress chunks into reused buffers
+and decode rows (numpy and zstd release the GIL), each into its own places of output arrays allocated
+once from the message indexes' counts (:mod:`tracker.record.chunkread`). The plain route
+(``fast=False``, :mod:`tracker.record.plainread`) is mcap's own reader and ``json.loads``: an
+independent second route for the tests, which trusts chunk sizes as mcap does.
+``benchmarks/bench_read.py`` measures both.
 
 Everything the fast route reads is verified (:mod:`tracker.record.mcapfile`): the summary's CRC,
 every chunk's bounds and CRC, and the data section's CRC in DataEnd (the reading thread walks the
@@ -35,7 +36,9 @@ import sys
 import numpy as np
 
 from tracker.exceptions import RecordingError
-from tracker.record.mcapfile import CHUNK, McapFile
+from tracker.record.chunkread import items
+from tracker.record.mcapfile import McapFile
+from tracker.record.mcaprecords import MESSAGE_HEADER
 
 LEG_FIELDS = ("length_mm", "velocity_mm_s", "acceleration_mm_s2", "envelope_worst_mm", "envelope_rss_mm",
               "lower_mm", "upper_mm", "within_limits", "flags")
@@ -48,10 +51,8 @@ ANGLE_MEMBERS = {"alpha_rad": ("float", 0), "beta_rad": ("float", 0), "yaw_rad":
 _DTYPES = {"float": np.float64, "int": np.int64, "bool": bool, "str": "<U8"}
 # members a recording may lack (written before they existed, or by another tool), and their value then
 _OPTIONAL = {"phase": "track"}
-DECODE_THREADS = 2
-_MESSAGE_HEADER = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
-                            ("log_time", "<u8"), ("publish_time", "<u8")])
-_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+WORKERS = 2  # threads that decompress chunks and decode rows (the main thread walks the file)
+LOOKAHEAD = 3  # chunks decompressed ahead of the one whose rows are being taken
 
 
 @dataclass(frozen=True)
@@ -303,64 +304,18 @@ class _Columns:
         return arrays
 
 
-def _message_indexes(mcap, chunk, mine, path):
-    """The ``(log_time, offset)`` entries of the channels ``mine`` in a chunk's message index records."""
-    start = chunk.chunk_start_offset + chunk.chunk_length
-    if start > mcap.size or chunk.message_index_length > mcap.size - start:
-        raise RecordingError(f"{path}: chunk at byte {chunk.chunk_start_offset}: its message indexes lie outside the "
-                             "file")
-    region = mcap.read(start, chunk.message_index_length)
-    entries = {}
-    for channel in mine:
-        at = chunk.message_index_offsets[channel] - start
-        if not 0 <= at <= len(region) - 15:
-            raise RecordingError(f"{path}: a bad message index at offset {start + at}")
-        opcode, _, channel_id, size = struct.unpack_from("<BQHI", region, at)
-        if opcode != 0x07 or channel_id != channel or at + 15 + size > len(region) or size % 16:
-            raise RecordingError(f"{path}: a bad message index at offset {start + at}")
-        entries[channel] = np.frombuffer(region, dtype=_INDEX_ENTRY, count=size // 16, offset=at + 15)
-    return entries
-
-
-def _chunks_in_order(mcap, contents, plan, verify):
-    """Yield the uncompressed records (uint8 array) of each planned chunk in file order, then None.
-
-    ``verify`` (a summary's chunks): the data section is walked from its start to DataEnd, every byte
-    in the CRC, and the planned chunks are decoded as the walk meets them; the final None comes after
-    DataEnd's CRC is checked. Otherwise (a scan checked it already) each chunk is read where it is.
-    """
-    from tracker.record.mcaprecords import decode_chunk
-
-    if not verify:
-        for chunk, _ in plan:
-            yield np.frombuffer(mcap.chunk_at(chunk)[0], dtype=np.uint8)
-        yield None
-        return
-    order = [chunk.chunk_start_offset for chunk, _ in plan]
-    wanted = {chunk.chunk_start_offset: chunk for chunk, _ in plan}
-    seen = []
-    for offset, _, content in mcap.data_section({CHUNK}, end=contents.data_end):
-        chunk = wanted.get(offset)
-        if chunk is None:
-            continue
-        if 9 + len(content) != chunk.chunk_length or offset != order[len(seen)]:
-            raise RecordingError(f"{mcap.path}: chunk at byte {offset}: {9 + len(content)} bytes, the summary's chunk "
-                                 f"index says {chunk.chunk_length} at byte {order[len(seen)]}")
-        seen.append(offset)
-        yield np.frombuffer(decode_chunk(mcap.path, offset, content)[0], dtype=np.uint8)
-    if len(seen) != len(order):
-        raise RecordingError(f"{mcap.path}: chunk at byte {order[len(seen)]}: the summary's chunk index points "
-                             "where no chunk starts")
-    yield None
-
-
 def _read_chunks(mcap, contents, wanted, path):
     """The fast route: each chunk's messages of the ``wanted`` channels through its message indexes.
 
-    Returns None when the indexes do not hold every message the statistics count (messages outside
-    chunks): then only a scan of the whole file sees them all.
+    The main thread walks the file (:func:`~tracker.record.chunkread.compressed_in_order`) and takes the
+    message headers; :data:`WORKERS` threads decompress chunks (:data:`LOOKAHEAD` ahead) and decode rows
+    (numpy and zstd let go of the GIL). Returns None when the indexes do not hold every message the
+    statistics count (messages outside chunks): then only a scan of the whole file sees them all.
     """
+    from collections import deque
     from concurrent.futures import ThreadPoolExecutor
+
+    from tracker.record.chunkread import Buffers, compressed_in_order, decompressed, message_indexes
 
     topics = {c.id: c.topic for c in contents.channels.values()}
     plan = []  # (chunk index, {channel: index entries})
@@ -372,7 +327,7 @@ def _read_chunks(mcap, contents, wanted, path):
         if contents.entries is not None:
             entries = {c: contents.entries[chunk.chunk_start_offset][c] for c in mine}
         else:
-            entries = _message_indexes(mcap, chunk, mine, path)
+            entries = message_indexes(mcap, chunk, mine, path)
         for channel, index in entries.items():
             counts[channel] += len(index)
         plan.append((chunk, entries))
@@ -386,59 +341,80 @@ def _read_chunks(mcap, contents, wanted, path):
             out = columns[channel]
             out.put_decoded(out.objects([p for _, p in messages]),
                             *out.reserve(np.array([t for t, _ in messages], dtype=np.uint64).astype(np.int64)))
-    templates, decoding = {}, []
-    chunks = _chunks_in_order(mcap, contents, plan, verify=contents.entries is None)
-    # one thread decompresses a chunk ahead; two decode rows (numpy lets go of the GIL in its loops)
-    with ThreadPoolExecutor(max_workers=1) as reading, ThreadPoolExecutor(max_workers=DECODE_THREADS) as decoders:
-        jobs = [reading.submit(next, chunks) for _ in range(min(2, len(plan) + 1))]
+    templates, decoding, ahead, buffers = {}, deque(), deque(), Buffers()
+    walk = compressed_in_order(mcap, contents, [chunk for chunk, _ in plan], verify=contents.entries is None)
+    with ThreadPoolExecutor(max_workers=WORKERS) as workers:
+
+        def read_next():  # the walk goes on to DataEnd (its CRC) when no chunk is left
+            for offset, content in walk:
+                ahead.append(workers.submit(decompressed, path, offset, content, buffers))
+                return
+
         try:
-            for k, (_, entries) in enumerate(plan):
-                records = jobs[k].result()
-                if k + 2 <= len(plan):
-                    jobs.append(reading.submit(next, chunks))
-                jobs[k] = None
+            for _ in range(LOOKAHEAD):
+                read_next()
+            for _, entries in plan:
+                records, buffer = ahead.popleft().result()
+                read_next()
                 for channel, index in entries.items():
                     task = _put_chunk(columns[channel], records, channel, index, templates, path)
                     if task is not None:
-                        decoding.append((decoders.submit(columns[channel].put_rows, *task), columns[channel], task))
-                    while len(decoding) > 2 * DECODE_THREADS or (decoding and decoding[0][0].done()):
-                        _finish(*decoding.pop(0))
-            jobs[len(plan)].result()  # the end of the walk: the data section's CRC
+                        decoding.append((workers.submit(_decode_rows, columns[channel], *task), columns[channel],
+                                         task))
+                decoding.append((None, buffer, None))  # the chunk's buffer, free once its rows are decoded
+                while len(decoding) > 2 * WORKERS + 1 or (decoding and (decoding[0][0] is None
+                                                                        or decoding[0][0].done())):
+                    _finish(*decoding.popleft(), buffers)
+            read_next()
             while decoding:
-                _finish(*decoding.pop(0))
+                _finish(*decoding.popleft(), buffers)
         finally:
-            for job, _, _ in decoding:
-                job.cancel()
-            for job in jobs:
+            for job in [entry[0] for entry in decoding] + list(ahead):
                 if job is not None:
                     job.cancel()
     return {c: out.done() for c, out in columns.items()}
 
 
-def _finish(job, out, task):
-    """Wait for a decoding job; when its rows could not be read by position, decode them with json."""
-    if not job.result():
-        rows, template, low, high = task
-        length = len(template.row)
+def _decode_rows(out, records, starts, length, template, low, high):
+    """A decoding job (on a worker thread): gather a chunk's rows of one channel, check them against
+    ``template`` and decode them into ``out``'s places ``low:high``. Returns None when done, else the rows
+    (``(n, width)`` uint8) for :func:`_finish` to decode one by one."""
+    from tracker.record.chunkread import gather
+
+    rows = gather(records, starts, length, template.width)
+    if template.fits(rows) and out.put_rows(rows, template, low, high):
+        return None
+    return rows
+
+
+def _finish(job, out, task, buffers):
+    """Wait for a decoding job; when its rows could not be read by position, decode them with json (or the
+    protobuf library). A job of None gives a chunk's buffer (``out``) back to ``buffers``."""
+    if job is None:
+        buffers.give(out)
+        return
+    rows = job.result()
+    if rows is not None:
+        _, _, length, _, low, high = task
         out.put_decoded(out.objects([row[:length].tobytes() for row in rows]), low, high)
 
 
 def _put_chunk(out, records, channel, index, templates, path):
     """Put one channel's messages of one chunk into ``out``: decoded by json here, or (when its rows have
-    one length and the first row's structure) returned as a task for :meth:`_Columns.put_rows`:
-    ``(rows, template, low, high)``."""
+    one length and a layout like the first row's) returned as a task for :func:`_decode_rows`:
+    ``(records, starts, length, template, low, high)``."""
     offsets = index["offset"].astype(np.int64)
     if len(offsets) == 0:
         return None
-    if offsets.max() + _MESSAGE_HEADER.itemsize > len(records) or offsets.min() < 0:
+    if offsets.max() + MESSAGE_HEADER.itemsize > len(records) or offsets.min() < 0:
         raise RecordingError(f"{path}: a message index points outside its chunk")
-    header = _items(records, offsets, _MESSAGE_HEADER.itemsize).view(_MESSAGE_HEADER)
+    header = items(records, offsets, MESSAGE_HEADER.itemsize).view(MESSAGE_HEADER)
     lengths = header["length"].astype(np.int64) - (2 + 4 + 8 + 8)
     if (np.any(header["opcode"] != 0x05) or np.any(header["channel"] != channel) or np.any(lengths < 0)
-            or np.any(offsets + _MESSAGE_HEADER.itemsize + lengths > len(records))):
+            or np.any(offsets + MESSAGE_HEADER.itemsize + lengths > len(records))):
         raise RecordingError(f"{path}: a message index entry is not a message of channel {channel}")
     times, sequences = header["log_time"].astype(np.int64), header["sequence"]
-    starts = offsets + _MESSAGE_HEADER.itemsize
+    starts = offsets + MESSAGE_HEADER.itemsize
     if np.all(lengths == lengths[0]) and lengths[0] > 0:
         length = int(lengths[0])
         first = records[starts[0]:starts[0] + length].tobytes()
@@ -451,14 +427,12 @@ def _put_chunk(out, records, channel, index, templates, path):
 
                 templates[key] = RowTemplate.of(first)
             template = templates[key]
-        if template is not None:
-            rows = _gather(records, starts, length, template.width)
-            if template.fits(rows) and (out.topic != ANGLES_TOPIC or out.convention is not None
-                                        or "convention" in template.members):
-                if out.convention is None and out.topic == ANGLES_TOPIC:
-                    out.convention = template.constant("convention")
-                low, high = out.reserve(times, sequences)
-                return rows, template, low, high
+        if template is not None and (out.topic != ANGLES_TOPIC or out.convention is not None
+                                     or "convention" in template.members):
+            if out.convention is None and out.topic == ANGLES_TOPIC:
+                out.convention = template.constant("convention")
+            low, high = out.reserve(times, sequences)
+            return records, starts, length, template, low, high
     payloads = [records[a:a + n].tobytes() for a, n in zip(starts.tolist(), lengths.tolist())]
     low, high = out.reserve(times, sequences)
     out.put_decoded(out.objects(payloads), low, high)
@@ -480,26 +454,3 @@ def _json_objects(payloads, out):
 
 
 _DIGITS_AS_ZERO = bytes.maketrans(b"123456789-", b"000000000 ")  # a row's shape, whatever its numbers
-
-
-def _items(records, starts, width):
-    """``(n,)`` items of ``width`` bytes (numpy void): ``records[starts[i]:starts[i] + width]`` in item i, every
-    one inside ``records``. One fancy index of a view of every ``width`` bytes window as one item: a memcpy
-    per row (a ``(n, width)`` uint8 index copies byte by byte, four times slower at a row of 651 bytes)."""
-    windows = np.ndarray((len(records) - width + 1,), dtype=np.dtype((np.void, width)), buffer=records,
-                         strides=(1,))
-    return windows[starts]
-
-
-def _gather(records, starts, length, width):
-    """Return ``(n, width)`` uint8 with ``records[starts[i]:starts[i] + length]`` in row i (``width >= length``;
-    the bytes after are whatever follows in ``records``, or zeros at its end)."""
-    inside = starts <= len(records) - width
-    if inside.all():
-        return _items(records, starts, width).view(np.uint8).reshape(len(starts), width)
-    rows = np.zeros((len(starts), width), dtype=np.uint8)
-    if inside.any():
-        rows[inside] = _items(records, starts[inside], width).view(np.uint8).reshape(-1, width)
-    for i in np.flatnonzero(~inside).tolist():
-        rows[i, :length] = records[starts[i]:starts[i] + length]
-    return rows
