@@ -394,6 +394,27 @@ def test_rows_of_one_length_that_are_not_the_layout_read_through_json(recording,
     assert np.allclose(fast.jacobian_condition, read_trajectory(recording).jacobian_condition, rtol=1e-2)
 
 
+def test_rows_decoded_a_block_at_a_time_read_as_the_plain_route(recording, tmp_path, monkeypatch):
+    """Blocks of 64 rows (the smallest), some of them not in the layout: only those go through json.loads,
+    the others by position, and every block lands in its own places."""
+    import tracker.record.read as read
+
+    odd = tmp_path / "odd.mcap"
+    _rewrite(recording, odd, lambda topic, data: data.replace(b'"t_s":', b'"t_s": ') if topic == "/hexapod/legs"
+             and json.loads(data)["t_s"] % 7 < 1 else data)
+    parsed, positional = [], []
+    monkeypatch.setattr(read, "ROW_BLOCK_BYTES", 1)
+    monkeypatch.setattr(read._Columns, "put_decoded", lambda self, messages, low, high, original=read._Columns.
+                        put_decoded: parsed.append(high - low) or original(self, messages, low, high))
+    monkeypatch.setattr(read._Columns, "put_rows", lambda self, rows, template, low, high, original=read._Columns.
+                        put_rows: positional.append(high - low) or original(self, rows, template, low, high))
+    _same(read_trajectory(recording), read_trajectory(recording, fast=False))
+    positional.clear(), parsed.clear()
+    fast = read_trajectory(odd)
+    assert max(positional) <= 64 and sum(positional) > sum(parsed) > 0  # most blocks fit: 1 sample in 7 does not
+    _same(fast, read_trajectory(odd, fast=False))
+
+
 def test_members_missing_are_an_error_not_a_traceback(recording, tmp_path):
     from tracker.exceptions import RecordingError
 

@@ -53,6 +53,7 @@ _DTYPES = {"float": np.float64, "int": np.int64, "bool": bool, "str": "<U8"}
 _OPTIONAL = {"phase": "track"}
 WORKERS = 2  # threads that decompress chunks and decode rows (the main thread walks the file)
 LOOKAHEAD = 3  # chunks decompressed ahead of the one whose rows are being taken
+ROW_BLOCK_BYTES = 1 << 20  # rows gathered at a time (:func:`_decode_rows`)
 
 
 @dataclass(frozen=True)
@@ -376,15 +377,23 @@ def _read_chunks(mcap, contents, wanted, path):
 
 
 def _decode_rows(out, records, starts, length, template, low, high):
-    """A decoding job (on a worker thread): gather a chunk's rows of one channel, check them against
-    ``template`` and decode them into ``out``'s places ``low:high``. Returns None when done, else the rows
-    (``(n, width)`` uint8) for :func:`_finish` to decode one by one."""
+    """A decoding job (on a worker thread): gather a chunk's rows of one channel a block at a time, check
+    them against ``template`` and decode them into ``out``'s places from ``low``. Returns the blocks that
+    could not be read so, ``[(rows, low, high)]`` (rows ``(n, width)`` uint8), for :func:`_finish` to
+    decode one by one.
+
+    Blocks of about :data:`ROW_BLOCK_BYTES`: the rows of a whole chunk (2-7 MB) would be fresh memory for
+    every chunk (a page fault per 4 KiB, as costly as the copy), a block's are reused from the heap and
+    stay in the cache while they are checked and decoded."""
     from tracker.record.chunkread import gather
 
-    rows = gather(records, starts, length, template.width)
-    if template.fits(rows) and out.put_rows(rows, template, low, high):
-        return None
-    return rows
+    step = max(64, ROW_BLOCK_BYTES // template.width)
+    left = []
+    for at in range(0, len(starts), step):
+        rows = gather(records, starts[at:at + step], length, template.width)
+        if not (template.fits(rows) and out.put_rows(rows, template, low + at, low + at + len(rows))):
+            left.append((rows, low + at, low + at + len(rows)))
+    return left
 
 
 def _finish(job, out, task, buffers):
@@ -393,9 +402,8 @@ def _finish(job, out, task, buffers):
     if job is None:
         buffers.give(out)
         return
-    rows = job.result()
-    if rows is not None:
-        _, _, length, _, low, high = task
+    length = task[2]
+    for rows, low, high in job.result():
         out.put_decoded(out.objects([row[:length].tobytes() for row in rows]), low, high)
 
 
