@@ -52,7 +52,7 @@ _DTYPES = {"float": np.float64, "int": np.int64, "bool": bool, "str": "<U8"}
 # members a recording may lack (written before they existed, or by another tool), and their value then
 _OPTIONAL = {"phase": "track"}
 WORKERS = 2  # threads that decompress chunks and decode rows (the main thread walks the file)
-LOOKAHEAD = 3  # chunks decompressed ahead of the one whose rows are being taken
+LOOKAHEAD = 1  # chunks decompressed ahead of the one whose rows are being taken
 ROW_BLOCK_BYTES = 1 << 20  # rows gathered at a time (:func:`_decode_rows`)
 
 
@@ -363,7 +363,7 @@ def _read_chunks(mcap, contents, wanted, path):
                         decoding.append((workers.submit(_decode_rows, columns[channel], *task), columns[channel],
                                          task))
                 decoding.append((None, buffer, None))  # the chunk's buffer, free once its rows are decoded
-                while len(decoding) > 2 * WORKERS + 1 or (decoding and (decoding[0][0] is None
+                while len(decoding) > WORKERS + 1 or (decoding and (decoding[0][0] is None
                                                                         or decoding[0][0].done())):
                     _finish(*decoding.popleft(), buffers)
             read_next()
