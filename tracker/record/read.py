@@ -113,7 +113,7 @@ def read_trajectory(path, fast=True):
                 if columns is None:  # no summary, or messages the chunk indexes do not reach: every record
                     contents = mcap.scan()
                     channels, wanted = _wanted(contents, path)
-                    columns = _read_chunks(mcap, contents, wanted, path)
+                    columns = _read_chunks(mcap, contents, wanted, path, numbered=True)
                     notes = _recovered_note(path, contents)
                 metadata = {m.name: dict(m.metadata) for m in mcap.metadata(contents)}
     except RecordingError:
@@ -203,13 +203,14 @@ def _missing(path, topic, name):
 class _Columns:
     """One channel's members, filled message range by message range; then ``done()`` orders them by log_time."""
 
-    def __init__(self, members, count, topic, path, codec=None):
+    def __init__(self, members, count, topic, path, codec=None, numbered=False):
         self.members, self.topic, self.path = members, topic, path
         self.codec = codec  # a protobuf channel's ProtobufCodec; None for JSON
         self.arrays = {name: np.empty((count, size) if size else count, dtype=_DTYPES[kind])
                        for name, (kind, size) in members.items()}
         self.arrays["log_time"] = np.empty(count, dtype=np.int64)
-        self.arrays["sequence"] = np.zeros(count, dtype=np.int64)  # as the writer numbered them (0: not)
+        # as the writer numbered them (0: not); only a recovered file's are checked (:func:`_check_times`)
+        self.arrays["sequence"] = np.zeros(count if numbered else 0, dtype=np.int64)
         self.filled = 0
         self.convention = None
 
@@ -217,7 +218,7 @@ class _Columns:
         """Take the next ``len(times)`` places (in the order the messages come); return ``(low, high)``."""
         low, high = self.filled, self.filled + len(times)
         self.arrays["log_time"][low:high] = times
-        if sequences is not None:
+        if sequences is not None and len(self.arrays["sequence"]):
             self.arrays["sequence"][low:high] = sequences
         self.filled = high
         return low, high
@@ -295,7 +296,7 @@ class _Columns:
         times = arrays["log_time"]
         if len(times) > 1 and np.any(times[1:] < times[:-1]):
             order = np.argsort(times, kind="stable")
-            arrays = {name: values[order] for name, values in arrays.items()}
+            arrays = {name: values[order] if len(values) == len(order) else values for name, values in arrays.items()}
         if self.topic == ANGLES_TOPIC:
             if self.convention is None and len(times):
                 raise _missing(self.path, self.topic, "convention")
@@ -305,7 +306,7 @@ class _Columns:
         return arrays
 
 
-def _read_chunks(mcap, contents, wanted, path):
+def _read_chunks(mcap, contents, wanted, path, numbered=False):
     """The fast route: each chunk's messages of the ``wanted`` channels through its message indexes.
 
     The main thread walks the file (:func:`~tracker.record.chunkread.compressed_in_order`) and takes the
@@ -335,7 +336,7 @@ def _read_chunks(mcap, contents, wanted, path):
     if any(counts[c] != contents.counts.get(c, 0) for c in wanted):
         return None
     columns = {c: _Columns(members, counts[c], topics[c], path,
-                           channel_codec(contents.channels[c], contents.schemas, path))
+                           channel_codec(contents.channels[c], contents.schemas, path), numbered)
                for c, members in wanted.items()}
     for channel, messages in contents.loose.items():
         if channel in columns and messages:
