@@ -240,6 +240,55 @@ def test_layout_round_trips_through_json_loads(rng):
                 assert all(type(v) is kind for v in np.atleast_1d(message[f.name]).tolist()), f.name
 
 
+def _python_rows(layout, columns, n):
+    """The rows of ``layout`` by Python's own formatting, one value at a time: each number its scaled
+    integer's digits with the point, right aligned to the widest of its field (a space for the sign
+    at least), booleans ``true ``/``false``, enums quoted and left aligned: the bytes
+    :meth:`Layout.encode_matrix` must give (an independent route to them)."""
+    texts = []
+    for f in layout.fields:
+        value = np.asarray(columns[f.name]).reshape(n, -1)
+        if f.kind == "bool":
+            texts.append([["true " if v else "false" for v in row] for row in value.tolist()])
+            continue
+        if f.kind == "enum":
+            width = max(len(c) for c in f.choices) + 2
+            texts.append([[json.dumps(f.choices[int(v)]).ljust(width) for v in row] for row in value.tolist()])
+            continue
+        decimals = f.decimals if f.kind == "float" else 0
+        scaled = np.rint(value * 10.0**decimals).astype(np.int64) if f.kind == "float" else value.astype(np.int64)
+
+        def text(v, decimals=decimals):
+            digits = str(abs(v)).rjust(decimals + 1, "0")
+            return ("-" if v < 0 else "") + (digits[:-decimals] + "." + digits[-decimals:] if decimals else digits)
+
+        words = [[text(v) for v in row] for row in scaled.tolist()]
+        width = 1 + max(len(w.lstrip("-")) for row in words for w in row)
+        texts.append([[w.rjust(width) for w in row] for row in words])
+    head = "{" + "".join(f"{json.dumps(k)}:{json.dumps(v)}," for k, v in layout.constants.items())
+    rows = []
+    for i in range(n):
+        members = [json.dumps(f.name) + ":" + ("[" + ",".join(t[i]) + "]" if f.size else t[i][0])
+                   for f, t in zip(layout.fields, texts)]
+        rows.append((head + ",".join(members) + "}").encode())
+    return rows
+
+
+def test_layout_rows_are_the_bytes_of_python_formatting(rng):
+    # integer parts of one to four places (the tables) and wider (digit by digit), negative zeros, more
+    # rows than a slice of the writer, enums and booleans
+    fields = FIELDS + [Field("phase", "enum", choices=("park", "track", "approach")), Field("w", size=3, decimals=3)]
+    layout = Layout(fields, {"name": "tilt", "k": 1.5})
+    for n, places in ((1, 18), (7, 16), (300, 14), (2500, 13)):
+        columns = _random_columns(rng, FIELDS, n, places)
+        columns["phase"] = rng.integers(0, 3, n)
+        columns["w"] = rng.uniform(-10.0 ** rng.integers(0, 5), 10.0, (n, 3))
+        matrix = layout.encode_matrix(columns)
+        expected = _python_rows(layout, columns, n)
+        assert len({len(row) for row in expected}) == 1
+        assert [row.tobytes() for row in matrix] == expected
+
+
 def test_layout_refuses_what_json_cannot_hold():
     layout = Layout([Field("x", decimals=3)])
     for bad in (np.nan, np.inf, -np.inf):

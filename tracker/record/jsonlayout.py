@@ -108,82 +108,185 @@ class Layout:
         """Return the JSON objects of all rows as one ``(N, length)`` uint8 array: row i is object i.
 
         Every number of a field has the width of the field's widest value in this batch (so the
-        rows of one batch have one length): the fields are measured first, then written.
+        rows of one batch have one length): the fields are measured first, then written. The rows
+        start as a copy of the batch's *template* (the keys, brackets, commas, decimal points and
+        padding: the same in every row, made once per set of widths), and each value's text is then
+        put in place as whole byte strings: its sign and integer digits from a table of every
+        integer part of up to four places, its decimals from tables of zero-padded groups of up to
+        four digits (:func:`_integer_table`, :func:`_group_table`), each a gather of table rows and
+        one strided copy of items of that many bytes. Wider integer parts are written digit by
+        digit (:func:`_write_numbers`), the same bytes. ``benchmarks/bench_plan.py --parts`` times it.
         """
-        import json
-
-        n = None
-        text = "{" + "".join(json.dumps(name) + ":" + json.dumps(value, allow_nan=False) + ","
-                             for name, value in self.constants.items())
-        pieces = []  # (constant text before the field, field, values, decimals, width)
-        for i, f in enumerate(self.fields):
+        n, measured = None, []
+        for f in self.fields:
             value = np.asarray(columns[f.name])
             value = value.reshape(len(value), -1) if f.size else value.reshape(-1, 1)
             n = len(value) if n is None else n
             if len(value) != n:
                 raise ValueError(f"{f.name}: {len(value)} rows, expected {n}")
-            text += json.dumps(f.name) + ":" + ("[" if f.size else "")
-            if f.kind == "bool":
-                pieces.append((text.encode(), f, value.astype(bool), 0, 5))
-            elif f.kind == "enum":
-                # one width for every choice: the quoted string, then spaces (between tokens: allowed)
-                width = max(len(c) for c in f.choices) + 2
-                words = np.array([json.dumps(c).ljust(width).encode() for c in f.choices])
-                if value.dtype.kind in "UOS":
-                    unique, codes = np.unique(value.astype(str), return_inverse=True)
-                    if not set(unique.tolist()) <= set(f.choices):
-                        raise ValueError(f"{f.name}: a value is not one of {', '.join(f.choices)}")
-                    codes = np.array([f.choices.index(u) for u in unique.tolist()])[codes].reshape(value.shape)
-                else:
-                    codes = value.astype(np.int64)
-                    if codes.size and (codes.min() < 0 or codes.max() >= len(f.choices)):
-                        raise ValueError(f"{f.name}: an index is not one of the {len(f.choices)} choices")
-                pieces.append((text.encode(), f, words[codes], 0, width))
-            else:
-                if not np.all(np.isfinite(value)):
-                    raise ValueError(f"{f.name}: not finite, JSON cannot hold it")
-                decimals = f.decimals if f.kind == "float" else 0
-                if value.size and np.max(np.abs(value)) * 10.0**decimals >= 1e18:
-                    raise ValueError(f"{f.name}: {np.max(np.abs(value)):g} has too many digits for a fixed layout")
-                scaled = (np.rint(value * 10.0**decimals).astype(np.int64) if f.kind == "float"
-                          else value.astype(np.int64))
-                top = int(np.abs(scaled).max()) if scaled.size else 0
-                integer_digits = max(len(str(top // 10**decimals)), 1)
-                if integer_digits + decimals > 18:
-                    raise ValueError(f"{f.name}: {top} has too many digits for a fixed layout")
-                width = 1 + integer_digits + (decimals + 1 if decimals else 0)  # sign, digits, point, decimals
-                pieces.append((text.encode(), f, scaled, decimals, width))
-            text = ("]" if f.size else "") + ("," if i < len(self.fields) - 1 else "}")
+            measured.append(_measure(f, value))
         if n is None:
             raise ValueError("a layout needs at least one field")
-        tail = text.encode()
-        length = sum(len(head) + value.shape[1] * (width + 1) - 1 for head, _, value, _, width in pieces) + len(tail)
+        widths = tuple(width for _, _, width in measured)
+        template = self._templates.get(widths)
+        if template is None:
+            template = self._templates[widths] = self._template(widths)
+        row, starts = template
+        length = len(row)
         out = np.empty((n, length), dtype=np.uint8)
-        position, heads = 0, []
-        for head, f, value, decimals, width in pieces:
-            heads.append((position, head))
-            position += len(head)
-            k = value.shape[1]
-            # the field's numbers with a comma after each, built compact (column writes into the wide
-            # rows cost 3x) and copied in; the last comma is overwritten by what follows
-            if f.kind == "bool":
-                block = np.where(value[..., None], np.frombuffer(b"true ,", np.uint8),
-                                 np.frombuffer(b"false,", np.uint8))
-            elif f.kind == "enum":
-                block = np.empty((n, k, width + 1), dtype=np.uint8)
-                block[..., :width] = np.frombuffer(value.tobytes(), np.uint8).reshape(n, k, width)
-                block[..., width] = ord(",")
-            else:
-                block = np.empty((n, k, width + 1), dtype=np.uint8)
-                _write_numbers(block, value, decimals)
-            out[:, position:position + k * (width + 1)] = block.reshape(n, k * (width + 1))
-            position += k * (width + 1) - 1
-        heads.append((position, tail))
-        for position, head in heads:
-            out[:, position:position + len(head)] = np.frombuffer(head, np.uint8)
+        out[:] = row
+        # a slice of rows at a time, so that each field's temporaries stay in cache
+        for lo in range(0, n, SLICE_ROWS):
+            hi = min(lo + SLICE_ROWS, n)
+            part = out[lo:hi]
+            for f, (values, decimals, width), start in zip(self.fields, measured, starts):
+                if f.kind == "bool":
+                    _place(part, start, length, width + 1, _BOOLEANS[values[lo:hi].view(np.uint8)])
+                elif f.kind == "enum":
+                    _place(part, start, length, width + 1, values[lo:hi])
+                else:
+                    _write_fixed(part, start, length, width, values[lo:hi], decimals)
         return out
 
+    @property
+    def _templates(self):
+        cache = self.__dict__.get("_template_cache")
+        if cache is None:
+            cache = self.__dict__["_template_cache"] = {}
+        return cache
 
+    def _template(self, widths):
+        """``(row, starts)``: the bytes every row of these field widths shares (a value's bytes are spaces
+        but for its decimal point) and where each field's first value starts."""
+        import json
+
+        text = "{" + "".join(json.dumps(name) + ":" + json.dumps(value, allow_nan=False) + ","
+                             for name, value in self.constants.items())
+        starts = []
+        for i, (f, width) in enumerate(zip(self.fields, widths)):
+            text += json.dumps(f.name) + ":" + ("[" if f.size else "")
+            starts.append(len(text.encode()))
+            decimals = f.decimals if f.kind == "float" else 0
+            blank = (" " * (width - decimals - 1) + "." + " " * decimals) if decimals else " " * width
+            text += ",".join([blank] * max(f.size, 1))
+            text += ("]" if f.size else "") + ("," if i < len(self.fields) - 1 else "}")
+        return np.frombuffer(text.encode(), dtype=np.uint8), starts
+
+
+_BOOLEANS = np.array([b"false", b"true "], dtype="V5")
+SLICE_ROWS = 1024  # rows written at a time (benchmarks/bench_plan.py --parts)
+_TABLES = {}  # (kind, places) -> a table of byte strings (see _integer_table, _group_table)
+
+
+def _measure(f, value):
+    """``(values, decimals, width)`` of one field of a batch: what :meth:`Layout.encode_matrix` writes and how
+    wide each value is (its widest value's). ``values`` are scaled integers (numbers), booleans, or the
+    enum's quoted words. Raises ValueError on what JSON or the fixed layout cannot hold."""
+    import json
+
+    if f.kind == "bool":
+        return value.astype(bool), 0, 5
+    if f.kind == "enum":
+        # one width for every choice: the quoted string, then spaces (between tokens: allowed)
+        width = max(len(c) for c in f.choices) + 2
+        words = np.array([json.dumps(c).ljust(width).encode() for c in f.choices])
+        if value.dtype.kind in "UOS":
+            unique, codes = np.unique(value.astype(str), return_inverse=True)
+            if not set(unique.tolist()) <= set(f.choices):
+                raise ValueError(f"{f.name}: a value is not one of {', '.join(f.choices)}")
+            codes = np.array([f.choices.index(u) for u in unique.tolist()])[codes].reshape(value.shape)
+        else:
+            codes = value.astype(np.int64)
+            if codes.size and (codes.min() < 0 or codes.max() >= len(f.choices)):
+                raise ValueError(f"{f.name}: an index is not one of the {len(f.choices)} choices")
+        return words.view(f"V{width}")[codes], 0, width
+    decimals = f.decimals if f.kind == "float" else 0
+    widest = np.max(np.abs(value)) if value.size else np.float64(0.0)  # NaN or inf when a value is not finite
+    top = float(widest)
+    if not np.isfinite(top):
+        raise ValueError(f"{f.name}: not finite, JSON cannot hold it")
+    if top * 10.0**decimals >= 1e18:
+        raise ValueError(f"{f.name}: {top:g} has too many digits for a fixed layout")
+    if f.kind == "float":
+        scaled = np.multiply(value, 10.0**decimals)
+        scaled = np.rint(scaled, out=scaled).astype(np.int64)
+        # rint and the scaling are monotonic in |value|: the widest scaled value is the widest value's
+        top = int(np.rint(widest * 10.0**decimals))
+    else:
+        scaled = value.astype(np.int64)
+        top = int(np.abs(scaled).max()) if scaled.size else 0
+    integer_digits = max(len(str(top // 10**decimals)), 1)
+    if integer_digits + decimals > 18:
+        raise ValueError(f"{f.name}: {top} has too many digits for a fixed layout")
+    return scaled, decimals, 1 + integer_digits + (decimals + 1 if decimals else 0)  # sign, digits, point, decimals
+
+
+def _place(out, start, length, step, text):
+    """Copy ``text`` (``(n, k)`` of byte strings, one dtype ``V*``) into the rows of ``out`` (``(n, length)``
+    uint8): value j of row i at ``start + j * step``."""
+    n, k = text.shape
+    target = np.ndarray((n, k), dtype=text.dtype, buffer=out, offset=start, strides=(length, step))
+    target[...] = text
+
+
+def _integer_table(places):
+    """The text of every integer part of ``places`` places as written before the point, sign slot first:
+    entry ``i`` (``i < 10**places``) is ``i`` right aligned with leading spaces, entry ``10**places + i``
+    the same with ``-`` just before its first digit. Made by :func:`_write_numbers` itself."""
+    table = _TABLES.get(("integer", places))
+    if table is None:
+        count = 10**places
+        target = np.empty((2 * count, 1, places + 2), dtype=np.uint8)
+        integers = np.tile(np.arange(count, dtype=np.int64), 2).reshape(-1, 1)
+        _write_numbers(target, integers, 0, np.repeat([False, True], count).reshape(-1, 1))
+        table = _TABLES[("integer", places)] = np.ascontiguousarray(target[:, 0, :places + 1]).view(
+            f"V{places + 1}").ravel()
+    return table
+
+
+def _group_table(digits):
+    """The ``digits``-digit text of every integer below ``10**digits``, with its leading zeros."""
+    table = _TABLES.get(("group", digits))
+    if table is None:
+        values = np.arange(10**digits, dtype=np.int64)
+        text = np.empty((len(values), digits), dtype=np.uint8)
+        for place in range(digits):
+            text[:, digits - 1 - place] = 48 + (values // 10**place) % 10
+        table = _TABLES[("group", digits)] = text.view(f"V{digits}").ravel()
+    return table
+
+
+def _write_fixed(out, start, length, width, scaled, decimals):
+    """Write the fixed-point text of ``scaled`` (int64 ``(n, k)``: values times ``10**decimals``) into the
+    rows of ``out``, value j of row i at ``start + j * (width + 1)``, ``width`` bytes each (the template
+    holds the point and the commas): the bytes of :func:`_write_numbers`."""
+    n, k = scaled.shape
+    places = width - 1 - (decimals + 1 if decimals else 0)
+    if places > 4:  # wider integer parts (not in tracker's messages): digit by digit
+        block = np.empty((n, k, width + 1), dtype=np.uint8)
+        _write_numbers(block, scaled, decimals)
+        _place(out, start, length, width + 1, np.ascontiguousarray(block[..., :width]).view(f"V{width}")[..., 0])
+        return
+    flat = scaled.ravel()
+    magnitude = np.abs(flat)
+    if decimals:
+        integer = magnitude // 10**decimals
+        fraction = magnitude - integer * 10**decimals
+    else:
+        integer, fraction = magnitude, None
+    index = integer + (flat < 0) * 10**places
+    _place(out, start, length, width + 1, _integer_table(places)[index].reshape(n, k))
+    # the decimals in groups of up to four digits from the point on: the first group the shortest
+    position = start + places + 2
+    remaining = decimals
+    while remaining:
+        digits = remaining % 4 or 4
+        remaining -= digits
+        group = fraction // 10**remaining if remaining else fraction
+        if remaining:
+            fraction = fraction - group * 10**remaining
+        _place(out, position, length, width + 1, _group_table(digits)[group].reshape(n, k))
+        position += digits
 
 
 _TOKEN = re.compile(rb'[ \t\r\n]*(?:"(?:[^"\\]|\\.)*"|-?[0-9]+(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?'  # a JSON token
