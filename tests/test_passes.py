@@ -39,6 +39,25 @@ def test_pass_times_match_a_brute_force_search(day_of_passes):
         assert top - 1e-9 <= p.max_elevation_deg <= top + 1e-4
 
 
+def test_pass_number_describes_that_pass_alone(day_of_passes, monkeypatch):
+    """``list_passes(number=k)`` (``tracker plan --pass k``) gives pass k of the whole list, and the count,
+    describing (line of sight, tilt, window) only that one; past the last: None."""
+    import tracker.sky.passes as passes
+    from tracker.sky.schedule import list_passes
+
+    config, obs, found = day_of_passes
+    described = []
+    describe = passes._describe
+    monkeypatch.setattr(passes, "_describe", lambda *a, **k: described.append(a[3]) or describe(*a, **k))
+    args = (obs, SAMPLE_EPOCH, 1.0, config.orbit, config.pointing, config.limits.beta_max_rad, True)
+    for k in range(1, len(found) + 1):
+        described.clear()
+        assert list_passes(*args, number=k) == (len(found), found[k - 1])
+        assert len(described) == 1
+    assert list_passes(*args, number=len(found) + 1) == (len(found), None)
+    assert list_passes(*args)[0] == found
+
+
 def test_trackable_window_matches_sampled_tilt(day_of_passes):
     """The exact commanded tilt every 10 ms over 2 s about each edge, every second in between."""
     config, obs, found = day_of_passes

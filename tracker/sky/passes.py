@@ -310,9 +310,29 @@ def find_passes(observation, start_utc, end_utc, pointing_settings, beta_max_rad
     set. A pass's numbers do not depend on the window (see the module docstring). ``skipped``: see
     :func:`_events` (passes an ephemeris does not cover).
     """
+    return [describe_pass(observation, pointing_settings, beta_max_rad, event)
+            for event in pass_events_between(observation, start_utc, end_utc, mask_deg, skipped)]
+
+
+def pass_events_between(observation, start_utc, end_utc, mask_deg=None, skipped=None):
+    """Return the events of the passes :func:`find_passes` finds, in its order, before their description:
+    each ``(anchor_utc, rise_s, culmination_s, set_s, max_elevation_deg)`` (offsets from the anchor).
+    :func:`describe_pass` makes one a :class:`Pass` (its line of sight, tilt and trackable window, 40 ms
+    of a plan's pass search each: ``tracker plan --pass N`` describes pass N alone)."""
     mask = observation.station.elevation_mask_deg if mask_deg is None else float(mask_deg)
-    return [_describe(observation, pointing_settings, beta_max_rad, *event)
-            for event in _events(observation, start_utc, end_utc, mask, skipped)]
+    return _events(observation, start_utc, end_utc, mask, skipped)
+
+
+def event_times(event):
+    """Return ``(rise_utc, culmination_utc, set_utc)`` of an event of :func:`pass_events_between`: those of its
+    :class:`Pass`."""
+    anchor, rise, culm, set_, _ = event
+    return tuple(anchor + dt.timedelta(seconds=float(offset)) for offset in (rise, culm, set_))
+
+
+def describe_pass(observation, pointing_settings, beta_max_rad, event):
+    """Return the :class:`Pass` of an event of :func:`pass_events_between`."""
+    return _describe(observation, pointing_settings, beta_max_rad, *event)
 
 
 def first_trackable_pass(observation, start_utc, end_utc, pointing_settings, beta_max_rad, skipped=None):

@@ -20,7 +20,7 @@ from tracker.exceptions import ConfigError, ElementsError, PassError
 from tracker.sky.earth import check_coverage, coverage_note
 from tracker.sky.elements import check_age, label
 from tracker.sky.ephemeris import skipped_note, start_of_search, window_end
-from tracker.sky.passes import find_passes, first_trackable_pass
+from tracker.sky.passes import describe_pass, event_times, first_trackable_pass, pass_events_between
 
 MAX_WINDOW_DAYS = 31.0
 
@@ -58,8 +58,11 @@ def check_window(days):
 
 
 def list_passes(observation, start_utc, days, orbit_settings, pointing_settings, beta_max_rad, allow_stale,
-                mask_deg=None, earth_settings=None):
+                mask_deg=None, earth_settings=None, number=None):
     """Return ``(passes, notes)`` over ``[start, start + days)``, with the element set's age checked per pass.
+
+    ``number``: return ``(count, pass)`` instead, the number of passes and pass ``number`` of them (1 for the
+    first; None when there are fewer), after the same checks of every pass, describing that pass alone.
 
     The window's ends must be within the element set's validity (unless ``allow_stale``); each pass
     further than ``warn_age_days`` from the epoch gets a note with its own age. Earth orientation: the
@@ -79,20 +82,25 @@ def list_passes(observation, start_utc, days, orbit_settings, pointing_settings,
             check_age(element_set, edge, orbit_settings, allow_stale, what)
     check_coverage(observation.earth, start_utc, start_utc, what="the start of the window")
     skipped = []
-    found = find_passes(observation, start_utc, end_utc, pointing_settings, beta_max_rad, mask_deg, skipped)
+    events = pass_events_between(observation, start_utc, end_utc, mask_deg, skipped)
     notes += [skipped_note(element_set, *s) for s in dict.fromkeys(skipped)]
-    for p in found:
-        warning = None if ephemeris else check_age(element_set, p.culmination_utc, orbit_settings, True,
-                                                   f"its pass culminating {_iso(p.culmination_utc)}")
+    times = [event_times(event) for event in events]  # (rise, culmination, set) of each pass
+    for _, culmination_utc, _ in times:
+        warning = None if ephemeris else check_age(element_set, culmination_utc, orbit_settings, True,
+                                                   f"its pass culminating {_iso(culmination_utc)}")
         if warning:
             notes.append(warning)
-    coverages = [check_coverage(observation.earth, p.rise_utc, p.set_utc, earth_settings, allow_stale,
-                                f"its pass culminating {_iso(p.culmination_utc)}") for p in found]
+    coverages = [check_coverage(observation.earth, rise_utc, set_utc, earth_settings, allow_stale,
+                                f"its pass culminating {_iso(culmination_utc)}")
+                 for rise_utc, culmination_utc, set_utc in times]
     if coverages:
         _, note = coverage_note(coverages[-1], observation.earth)
         if note:
-            notes.append(note.replace("the pass is", f"the last pass ({_iso(found[-1].culmination_utc)}) is", 1))
-    return found, notes
+            notes.append(note.replace("the pass is", f"the last pass ({_iso(times[-1][1])}) is", 1))
+    if number is not None:  # pass `number` alone is described
+        return len(events), (describe_pass(observation, pointing_settings, beta_max_rad, events[number - 1])
+                             if number <= len(events) else None)
+    return [describe_pass(observation, pointing_settings, beta_max_rad, event) for event in events], notes
 
 
 def choose_pass(observation, start_utc, start_given, pass_number, days, orbit_settings, pointing_settings,
@@ -112,12 +120,11 @@ def choose_pass(observation, start_utc, start_given, pass_number, days, orbit_se
     if pass_number is not None:
         if pass_number < 1:
             raise ConfigError(f"--pass: must be >= 1, got {pass_number}")
-        found, _ = list_passes(observation, start_utc, days, orbit_settings, pointing_settings, beta_max_rad,
-                               allow_stale, earth_settings=earth_settings)
-        if pass_number > len(found):
-            raise PassError(f"no pass {pass_number}: {len(found)} pass(es) from {_iso(start_utc)} in {days:g} day(s) "
+        count, chosen = list_passes(observation, start_utc, days, orbit_settings, pointing_settings, beta_max_rad,
+                                    allow_stale, earth_settings=earth_settings, number=pass_number)
+        if chosen is None:
+            raise PassError(f"no pass {pass_number}: {count} pass(es) from {_iso(start_utc)} in {days:g} day(s) "
                             "(see tracker passes)")
-        chosen = found[pass_number - 1]
     elif element_set.kind == "OEM":
         chosen = _first_ephemeris_pass(observation, start_utc, pointing_settings, beta_max_rad, notes)
     else:
