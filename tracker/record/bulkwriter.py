@@ -14,7 +14,8 @@ The file carries every CRC the format has: each chunk's (of its uncompressed rec
 section's in DataEnd (of every byte from the leading magic up to the DataEnd record) and the
 summary's in the Footer. A schema registered twice (same name, encoding and data) is written once.
 The summary-section records are serialised by the ``mcap`` package's own record classes. The file
-is chunked, zstd-compressed (level 2: on these JSON rows both faster and smaller than level 3),
+is chunked, zstd-compressed (level 2 by default; a plan's JSON rows at level 1, smaller and faster still:
+:data:`tracker.record.writer.COMPRESSION_LEVELS`),
 fully indexed, and reads back with ``mcap.reader``; ``tests/test_recording.py`` checks it against
 mcap's own ``Writer`` and reader. MCAP format: https://mcap.dev/spec.
 ``benchmarks/bench_plan.py`` measures it against ``Writer``.

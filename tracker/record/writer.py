@@ -18,6 +18,10 @@ from tracker.record.channels import plan_channels
 from tracker.text import escape, metadata_text
 
 BLOCK_SAMPLES = 3000  # trajectory samples per block (one chunk each, ~3.5 MB before compression)
+# zstd level of the fast path by encoding. On the fixed-layout JSON rows level 1 is both smaller and faster
+# than 2 (the bench pass at 100 Hz: 18.5 vs 20.4 MB of chunks, 0.33 vs 0.55 s CPU; the shipped pass 2.43 vs
+# 2.76 MB); on protobuf rows level 1 is 17 % larger (35.7 vs 30.4 MB), so protobuf keeps 2.
+COMPRESSION_LEVELS = {"json": 1, "protobuf": 2}
 
 
 @dataclass(frozen=True)
@@ -143,7 +147,7 @@ def write_plan(plan, inputs, summary, path, plain=False, extra_channels=(), extr
     channels = channels + list(extra_channels)
     counts = {c.topic: int(len(c.times)) for c in channels}
     with output_file(path) as stream:
-        writer = _writer(stream, plain)
+        writer = _writer(stream, plain, COMPRESSION_LEVELS[_encoding(channels)])
         writer.start("", f"tracker {__version__}")
         ids = []
         for channel in channels:
@@ -225,9 +229,14 @@ class _PlainWriter:
         self._writer.finish()
 
 
-def _writer(stream, plain):
+def _encoding(channels):
+    """The plan's message encoding: "protobuf" when any channel is (a live run's own channels are JSON)."""
+    return "protobuf" if any(c.message_encoding == "protobuf" for c in channels) else "json"
+
+
+def _writer(stream, plain, compression_level):
     if plain:
         return _PlainWriter(stream)
     from tracker.record.bulkwriter import BulkWriter
 
-    return BulkWriter(stream)
+    return BulkWriter(stream, compression_level)
