@@ -33,6 +33,19 @@ def test_leg_flags_at_and_beyond_each_limit():
     assert flags.tolist() == [[0, s | a, 0, s, 0, v]]
 
 
+def test_leg_flags_of_nan_inf_and_signed_values_as_abs_comparisons(rng):
+    """The flags set without |x| arrays are those of ``|x| > limit`` (NaN and infinities included)."""
+    special = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 0.1, -0.1, 0.5, -0.5])
+    length = rng.choice(np.concatenate([special, rng.uniform(0.4, 1.5, 50)]), (200, 6))
+    velocity = rng.choice(np.concatenate([special, rng.uniform(-0.2, 0.2, 50)]), (200, 6))
+    acceleration = rng.choice(np.concatenate([special, rng.uniform(-1.0, 1.0, 50)]), (200, 6))
+    expected = (np.where((length < LIMITS.stroke_min_m) | (length > LIMITS.stroke_max_m), int(Violation.STROKE), 0)
+                | np.where(np.abs(velocity) > LIMITS.speed_max_m_s, int(Violation.SPEED), 0)
+                | np.where(np.abs(acceleration) > LIMITS.acceleration_max_m_s2, int(Violation.ACCELERATION), 0))
+    flags = leg_flags(length, velocity, acceleration, LIMITS)
+    assert flags.dtype == np.int64 and np.array_equal(flags, expected)
+
+
 def test_pose_flags_tilt_singular_pointing_and_sun():
     beta = np.array([0.0, -math.radians(40.01), 0.1, 0.1, 0.1, 0.1])
     condition = np.array([1.0, 1.0, 100.0, np.inf, 5.0, 5.0])

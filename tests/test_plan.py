@@ -414,3 +414,23 @@ def test_accelerations_do_not_depend_on_the_rate():
     assert np.max(np.abs(a_fast - a_slow)) < 0.02 * np.max(np.abs(a_slow))
     jumps = np.max(np.abs(np.diff(fast.acceleration_m_s2[1:-1], axis=0)))  # the ends meet the moves (C2, but jerky)
     assert jumps < 0.01 * np.max(np.abs(a_slow))  # C1 Hermite knots: steps of ~0.2 %
+
+
+def test_leg_derivatives_are_numpys_gradient_and_second_difference(rng):
+    """The in-place derivatives give the doubles of np.gradient (second order, one-sided ends) and of
+    ``(v[k+1] - 2 v[k] + v[k-1]) / h**2`` with the second-order one-sided ends, for every length."""
+    from tracker.plan.trajectory import _derivatives
+
+    for n in (3, 4, 7, 1000):
+        values = rng.uniform(0.5, 1.5, (n, 6)).cumsum(axis=0)
+        rate_hz = 1000.0
+        h = 1.0 / rate_hz
+        first, second = _derivatives(values, rate_hz)
+        assert np.array_equal(first, np.gradient(values, h, axis=0, edge_order=2))
+        expected = np.empty_like(values)
+        expected[1:-1] = (values[2:] - 2.0 * values[1:-1] + values[:-2]) / h**2
+        expected[0], expected[-1] = expected[1], expected[-2]
+        if n >= 4:
+            expected[0] = (2 * values[0] - 5 * values[1] + 4 * values[2] - values[3]) / h**2
+            expected[-1] = (2 * values[-1] - 5 * values[-2] + 4 * values[-3] - values[-4]) / h**2
+        assert np.array_equal(second, expected)

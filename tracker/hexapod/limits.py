@@ -94,10 +94,21 @@ class Limits:
 def leg_flags(length_m, velocity_m_s, acceleration_m_s2, limits):
     """Return the per-leg flags ``(N, 6)`` (int) for lengths, velocities and accelerations ``(N, 6)``."""
     flags = np.zeros(np.shape(length_m), dtype=np.int64)
-    flags |= np.where((length_m < limits.stroke_min_m) | (length_m > limits.stroke_max_m), int(Violation.STROKE), 0)
-    flags |= np.where(np.abs(velocity_m_s) > limits.speed_max_m_s, int(Violation.SPEED), 0)
-    flags |= np.where(np.abs(acceleration_m_s2) > limits.acceleration_max_m_s2, int(Violation.ACCELERATION), 0)
+    # bits set where the masks hold (no (N, 6) int64 or abs temporaries; |x| > m is x > m or x < -m)
+    _set(flags, (length_m < limits.stroke_min_m) | (length_m > limits.stroke_max_m), Violation.STROKE)
+    _set(flags, _beyond(velocity_m_s, limits.speed_max_m_s), Violation.SPEED)
+    _set(flags, _beyond(acceleration_m_s2, limits.acceleration_max_m_s2), Violation.ACCELERATION)
     return flags
+
+
+def _set(flags, mask, bit):
+    np.bitwise_or(flags, int(bit), out=flags, where=mask)
+
+
+def _beyond(values, bound):
+    """``|values| > bound``, without the array of ``|values|``."""
+    values = np.asarray(values)
+    return (values > bound) | (values < -bound)
 
 
 def joint_flags(state, limits):

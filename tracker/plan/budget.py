@@ -89,11 +89,13 @@ class PointingBudget:
 
 
 def concatenate(parts, budget_rad, orbit_source, earth_orientation_status, hexapod_geometry_source=None):
-    """Return one :class:`PointingBudget` of per-chunk ``{field: array}`` dicts, in order."""
+    """Return one :class:`PointingBudget` of per-chunk ``{field: array}`` dicts, in order (a single dict's
+    arrays are taken as they are, not copied)."""
     names = [f.name for f in fields(PointingBudget) if f.name not in ("budget_rad", "orbit_source",
                                                                          "earth_orientation_status",
                                                                          "hexapod_geometry_source")]
-    arrays = {name: np.concatenate([p[name] for p in parts]) for name in names}
+    arrays = {name: (np.asarray(parts[0][name]) if len(parts) == 1 else np.concatenate([p[name] for p in parts]))
+              for name in names}
     return PointingBudget(budget_rad=float(budget_rad), orbit_source=orbit_source,
                           earth_orientation_status=earth_orientation_status,
                           hexapod_geometry_source=hexapod_geometry_source or TABLE_1_SOURCE, **arrays)

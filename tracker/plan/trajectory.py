@@ -188,9 +188,19 @@ def _derivatives(values, rate_hz):
         zero = np.zeros_like(values)
         return zero, zero
     h = 1.0 / rate_hz
-    first = np.gradient(values, h, axis=0, edge_order=2)
+    # np.gradient's and the second difference's arithmetic, in place (no (N, 6) temporaries: 37 MB each at
+    # 1 kHz): the same operations in the same order, so the same doubles
+    first = np.empty_like(values)
+    np.subtract(values[2:], values[:-2], out=first[1:-1])
+    first[1:-1] /= 2.0 * h
+    first[0] = np.gradient(values[:3], h, axis=0, edge_order=2)[0]
+    first[-1] = np.gradient(values[-3:], h, axis=0, edge_order=2)[-1]
     second = np.empty_like(values)
-    second[1:-1] = (values[2:] - 2.0 * values[1:-1] + values[:-2]) / h**2
+    inner = second[1:-1]
+    np.multiply(values[1:-1], 2.0, out=inner)
+    np.subtract(values[2:], inner, out=inner)
+    inner += values[:-2]
+    inner /= h**2
     second[0], second[-1] = second[1], second[-2]
     if len(values) >= 4:
         second[0] = (2 * values[0] - 5 * values[1] + 4 * values[2] - values[3]) / h**2
@@ -370,7 +380,9 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
                        height, joint_bits):
             values[repeat] = values[source[repeat]]
     velocity, acceleration = _derivatives(length, rate_hz)
-    legs = leg_flags(length, velocity, acceleration, limits) | joint_bits
+    legs = leg_flags(length, velocity, acceleration, limits)
+    legs |= joint_bits
+    joint_bits = None  # merged into legs
     tilt = beta
     if hexapod.geometry.boresight_rad is not None:  # the tilt limit is the beam's: the boresight's tilt, not z's
         pointed = rotation_matrix(alpha, beta, hexapod.convention) @ hexapod.geometry.boresight()
@@ -391,6 +403,7 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
                             platform_joint_angle_rad=platform_angle, nearest_leg_m=nearest,
                             platform_joint_height_m=height, phase=phase, track=line.track)
     sky = {name: np.concatenate([part[name] for part in sky_parts])[skipped:] for name in sky_parts[0]}
+    del sky_parts  # the chunks' terms, now in sky (the budget keeps sky's arrays: one copy of the terms)
     sky.update(hexapod_actuator_rad=error[line.track], hexapod_geometry_rad=geometry_error[line.track])
     statuses = observation.earth.table.status(sample_mjd[[skipped, -1]])
     status = max(statuses, key=lambda st: [Status.MEASURED, Status.PREDICTED, Status.UNKNOWN,

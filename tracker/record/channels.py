@@ -148,11 +148,12 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
     p = track.pointing
     t0 = int(t.time_ns[0])
 
-    clearance = (t.nearest_leg_m - hexapod.limits.leg_diameter_m) * 1e3
+    leg_diameter_m = hexapod.limits.leg_diameter_m
 
     def legs_columns(lo, hi):
         length, worst = t.length_m[lo:hi], t.worst_m[lo:hi]
         pose = t.pose_flags[lo:hi]
+        clearance = (t.nearest_leg_m[lo:hi] - leg_diameter_m) * 1e3  # per block: no (N, 6) array held
         return {
             "t_s": (t.time_ns[lo:hi] - t0) / 1e9,
             "length_mm": length * 1e3,
@@ -169,8 +170,8 @@ def plan_channels(plan, hexapod, station, plan_settings, encoding=None):
             "pointing_error_mrad": np.minimum(t.pointing_error_rad[lo:hi] * 1e3, POINTING_CAP_MRAD),
             "base_joint_angle_deg": np.degrees(t.base_joint_angle_rad[lo:hi]),
             "platform_joint_angle_deg": np.degrees(t.platform_joint_angle_rad[lo:hi]),
-            "leg_clearance_mm": clearance[lo:hi],
-            "min_leg_clearance_mm": clearance[lo:hi].min(axis=1),
+            "leg_clearance_mm": clearance,
+            "min_leg_clearance_mm": clearance.min(axis=1),
             "platform_joint_height_mm": t.platform_joint_height_m[lo:hi] * 1e3,
             "phase": t.phase[lo:hi],
         }

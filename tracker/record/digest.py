@@ -31,18 +31,23 @@ LENGTH_DECIMALS = VELOCITY_DECIMALS = 4  # those of /hexapod/legs (tracker.recor
 ROWS = 65536  # messages hashed at a time: the (n, 13) int64 block stays ~7 MB
 
 
-def trajectory_digest(time_ns, length_mm, velocity_mm_s):
+def trajectory_digest(time_ns, length_mm, velocity_mm_s, unit_mm=None):
     """Return the hex SHA-256 of a trajectory: times ``(N,)`` int64 ns, lengths and velocities ``(N, 6)`` in mm and
-    mm/s (the values as written, or as decoded; see the module docstring)."""
+    mm/s (the values as written, or as decoded; see the module docstring). ``unit_mm``: the lengths and
+    velocities are in a unit of that many mm (1e3: m and m/s), converted a block at a time as the writer
+    converts them (``length_m * 1e3``: the same doubles), with no converted copy of the whole trajectory."""
     time_ns = np.asarray(time_ns, dtype=np.int64)
     length_mm = np.asarray(length_mm, dtype=np.float64)
     velocity_mm_s = np.asarray(velocity_mm_s, dtype=np.float64)
     digest = hashlib.sha256(PREFIX)
     for start in range(0, len(time_ns), ROWS):
         part = slice(start, start + ROWS)
+        length, velocity = length_mm[part], velocity_mm_s[part]
+        if unit_mm is not None:
+            length, velocity = length * unit_mm, velocity * unit_mm
         block = np.empty((len(time_ns[part]), 13), dtype="<i8")
         block[:, 0] = time_ns[part]
-        block[:, 1:7] = np.rint(length_mm[part] * 10.0**LENGTH_DECIMALS)
-        block[:, 7:13] = np.rint(velocity_mm_s[part] * 10.0**VELOCITY_DECIMALS)
+        block[:, 1:7] = np.rint(length * 10.0**LENGTH_DECIMALS)
+        block[:, 7:13] = np.rint(velocity * 10.0**VELOCITY_DECIMALS)
         digest.update(block.tobytes())
     return digest.hexdigest()

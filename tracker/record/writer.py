@@ -130,7 +130,7 @@ def trajectory_metadata(trajectory, channels):
     from tracker.record.digest import DEFINITION, DEFINITION_KEY, DIGEST_KEY, trajectory_digest
 
     legs = next(c for c in channels if c.topic == "/hexapod/legs")
-    return {DIGEST_KEY: trajectory_digest(legs.times, trajectory.length_m * 1e3, trajectory.velocity_m_s * 1e3),
+    return {DIGEST_KEY: trajectory_digest(legs.times, trajectory.length_m, trajectory.velocity_m_s, unit_mm=1e3),
             DEFINITION_KEY: DEFINITION}
 
 
