@@ -2,19 +2,22 @@
 
 The naive way is the same job done plainly: Skyfield at every sample (no interpolation), json.dumps per
 message, and mcap's Writer.add_message per message (`tracker plan --no-interpolation --plain-writer`).
-Each run is a fresh process, timed whole (imports included); peak memory is the child's max RSS.
+Each run is a fresh process, timed whole (imports included); peak memory is the child's max RSS. The
+children's bytecode is cached (as an installed package's is) unless ``--cold``: see child_env.
 
     python benchmarks/bench_plan.py                 # all rates, both ways (the naive 1 kHz run takes minutes)
     python benchmarks/bench_plan.py --rates 10 100  # a subset
     python benchmarks/bench_plan.py --parts         # also the per-message costs behind the design
     python benchmarks/bench_plan.py --split --no-naive --rates 100   # where the time of the process goes
     python benchmarks/bench_plan.py --aim           # issue 17's aims: 100 Hz <= 1.2 s; 1 kHz <= 8 s, <= 600 MB
+    python benchmarks/bench_plan.py --aim --cold    # the same, every run compiling tracker (PYTHONDONTWRITEBYTECODE)
 
 Targets (README): 100 Hz under 2 s, 1 kHz under 10 s and 600 MB, at least 5x faster than the naive way.
 """
 
 import argparse
 import json
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -30,17 +33,33 @@ from scenario import write_scenario  # noqa: E402
 
 PASS = ["--start", "2026-12-14T00:00:00Z", "--pass", "5"]
 ROOT = Path(__file__).resolve().parent.parent  # the checkout measured: its tracker, not the installed one
+ENV = None  # the children's environment (child_env), None: this one's
+
+
+def child_env(folder, cold):
+    """Return the children's environment: tracker's bytecode cached under ``folder`` and warmed by one run, as
+    an installed package has its ``.pyc`` (pip compiles them at install). Where ``PYTHONDONTWRITEBYTECODE``
+    is set (this machine's shells set it) every run would otherwise compile tracker's ~140 modules from
+    source: ~0.3 s of a 100 Hz plan. ``cold``: this environment as it is (None)."""
+    if cold:
+        return None
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = str(Path(folder) / "pycache")
+    run_child([sys.executable, "-m", "tracker", "plan", *PASS[:2], "--rate", "10", "--out",
+               str(Path(folder) / "warm.mcap"), "--json"], ROOT, env=env)
+    return env
 
 
 def run(args, out):
     """Run ``python -m tracker plan ...``; return (seconds, peak RSS in MB, file size in MB, summary, CPU seconds)."""
-    child = run_child([sys.executable, "-m", "tracker", "plan", *args, "--out", str(out), "--json"], ROOT)
+    child = run_child([sys.executable, "-m", "tracker", "plan", *args, "--out", str(out), "--json"], ROOT, env=ENV)
     return child.seconds, child.peak_mb, out.stat().st_size / 1e6, json.loads(child.stdout), child.cpu_s
 
 
 def import_list(command, folder):
     """Run ``command`` under ``python -X importtime``; return (seconds of imports, file of the module names)."""
-    child = subprocess.run([sys.executable, "-X", "importtime", *command], capture_output=True, text=True, cwd=ROOT)
+    child = subprocess.run([sys.executable, "-X", "importtime", *command], capture_output=True, text=True, cwd=ROOT,
+                           env=ENV)
     names, total = [], 0.0
     for line in child.stderr.splitlines():
         if not line.startswith("import time:") or "|" not in line or "self [us]" in line:
@@ -59,7 +78,7 @@ def split(command, folder, title):
     importtime_total, modules = import_list(["-m", "tracker", *command], folder)
     start = time.perf_counter()
     child = subprocess.run([sys.executable, str(Path(__file__).resolve().parent / "split.py"), str(modules),
-                            *command], capture_output=True, text=True, cwd=ROOT)
+                            *command], capture_output=True, text=True, cwd=ROOT, env=ENV)
     wall = time.perf_counter() - start
     doc = json.loads(child.stderr.strip().splitlines()[-1])
     cpu = dict(doc["stages_cpu"], imports=doc["imports_cpu"])
@@ -145,14 +164,16 @@ def parts():
           f"({slow / fast:.0f}x)")
 
 
-def aim_rows():
+def aim_rows(cold=False):
     """Issue 17's plan rows: the scenario's pass at 100 Hz (aim 1.2 s) and 1 kHz (aim 8 s and 600 MB)."""
+    global ENV
     with tempfile.TemporaryDirectory() as folder:
+        ENV = child_env(folder, cold)
         config, tle = write_scenario(folder)
         common = ["--config", str(config), "--tle", str(tle), *PASS]
         for rate, seconds_aim, mb_aim in ((100, 1.2, None), (1000, 8.0, 600.0)):
             child = run_child([sys.executable, "-m", "tracker", "plan", *common, "--rate", str(rate), "--out",
-                               str(Path(folder) / "aim.mcap"), "--json"], ROOT)
+                               str(Path(folder) / "aim.mcap"), "--json"], ROOT, env=ENV)
             samples = json.loads(child.stdout)["tracked"]["samples"]
             met = child.seconds <= seconds_aim and (mb_aim is None or child.peak_mb <= mb_aim)
             report(Measured(f"plan-{rate}", f"{child.seconds:.2f} s wall ({child.cpu_s:.2f} s CPU), "
@@ -168,11 +189,16 @@ def main():
     parser.add_argument("--parts", action="store_true", help="also time the pieces")
     parser.add_argument("--split", action="store_true",
                         help="also show where the time of the process goes, per stage (shipped plan and each rate)")
+    parser.add_argument("--cold", action="store_true",
+                        help="the children in this environment as it is (with PYTHONDONTWRITEBYTECODE set, every run "
+                        "compiles tracker from source) instead of with their bytecode cached")
     args = parser.parse_args()
     if args.aim:
-        aim_rows()
+        aim_rows(args.cold)
         return
+    global ENV
     with tempfile.TemporaryDirectory() as folder:
+        ENV = child_env(folder, args.cold)
         config, tle = write_scenario(folder)
         common = ["--config", str(config), "--tle", str(tle), *PASS]
         print(f"{'rate':>6}  {'tracked':>8}  {'samples':>8}  {'tracker':>9}  {'CPU':>7}  {'peak':>8}  {'file':>8}  "
