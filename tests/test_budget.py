@@ -332,3 +332,22 @@ def test_sorted_zonotope_maximum_and_reused_generators_are_the_hexapods_own(rng)
     q = rotation_matrix(alpha, beta, h.convention)
     mine = geometry_generators(sens, boresight_rows(jacobian(position, q, h.geometry), q[:, :, 2]), h.budget)
     np.testing.assert_allclose(mine, reference[:, :, 6:], rtol=1e-12, atol=1e-18)
+
+
+def test_median_is_numpys_without_numpy_ma(rng):
+    """budget.median (no import of numpy.ma) gives np.median's double for odd and even counts, infinities,
+    ties, a NaN anywhere and no values."""
+    import warnings
+
+    from tracker.plan.budget import median
+
+    for n in (1, 2, 3, 10, 11, 1000, 1001):
+        values = rng.normal(0.0, 1e-4, n)
+        values[rng.random(n) < 0.1] = np.inf
+        values[rng.random(n) < 0.1] = values[0]
+        assert median(values) == np.median(values)
+        values[n // 2] = np.nan
+        assert np.isnan(median(values)) and np.isnan(np.median(values))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert np.isnan(median(np.zeros(0))) and np.isnan(np.median(np.zeros(0)))

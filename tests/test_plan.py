@@ -434,3 +434,22 @@ def test_leg_derivatives_are_numpys_gradient_and_second_difference(rng):
             expected[0] = (2 * values[0] - 5 * values[1] + 4 * values[2] - values[3]) / h**2
             expected[-1] = (2 * values[-1] - 5 * values[-2] + 4 * values[-3] - values[-4]) / h**2
         assert np.array_equal(second, expected)
+
+
+def test_a_plan_imports_nothing_it_does_not_use(tmp_path):
+    """A whole ``tracker plan`` process (the shipped pass at 10 Hz) never imports numpy.ma (np.median and a plain
+    np.unique would: ~40 ms), importlib.metadata (~25 ms) or the heavy libraries of other commands."""
+    import subprocess
+    import sys
+
+    script = ("import sys\nfrom tracker.cli.main import main\ntry:\n"
+              f"    main(['plan', '--start', '2026-12-14T00:00:00Z', '--rate', '10', '--out', "
+              f"{str(tmp_path / 'p.mcap')!r}])\nfinally:\n"
+              f"    open({str(tmp_path / 'modules.txt')!r}, 'w').write(' '.join(sorted(sys.modules)))\n")
+    child = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert child.returncode == 0, child.stderr
+    modules = set((tmp_path / "modules.txt").read_text().split())
+    assert "tracker.plan.trajectory" in modules and "zstandard" in modules  # the plan ran
+    for heavy in ("numpy.ma", "importlib.metadata", "scipy", "matplotlib", "google.protobuf", "websockets",
+                  "jsonschema", "dask"):
+        assert heavy not in modules, heavy

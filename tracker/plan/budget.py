@@ -88,6 +88,20 @@ class PointingBudget:
         return len(self.orbit_rad)
 
 
+def median(values):
+    """Return ``np.median`` of the values (flattened), without its import of ``numpy.ma`` (~40 ms of a plan): the
+    middle value of the partitioned values, or the mean of the two middle ones, as np.median computes them;
+    NaN when a value is NaN or there is none."""
+    values = np.asarray(values, dtype=float).ravel()
+    n = len(values)
+    if n == 0 or np.isnan(values).any():
+        return np.float64(np.nan)
+    half = n // 2
+    if n % 2:
+        return np.partition(values, half)[half]
+    return np.mean(np.partition(values, [half - 1, half])[half - 1:half + 1])
+
+
 def concatenate(parts, budget_rad, orbit_source, earth_orientation_status, hexapod_geometry_source=None):
     """Return one :class:`PointingBudget` of per-chunk ``{field: array}`` dicts, in order (a single dict's
     arrays are taken as they are, not copied)."""
@@ -264,7 +278,7 @@ def summarize_budget(budget, time_ns, condition=None, condition_max=math.inf):
     for name, values in terms.items():
         k = int(np.argmax(values))
         out_terms[f"{name}_urad"] = {"max": _finite(values[k] * 1e6), "time_utc": _iso(time_ns[k]),
-                                     "median": _finite(np.median(values) * 1e6),
+                                     "median": _finite(median(values) * 1e6),
                                      "alone_over_budget_samples": int(np.sum(~(values <= b))),
                                      "max_regular": _finite(np.max(values[regular]) * 1e6) if regular.any() else None,
                                      "at_near_singular_pose": bool(singular[k])}

@@ -140,7 +140,8 @@ def _span(w, samples):
     """Tracked indices every :data:`SPAN_STEP_S` over ``samples`` samples from the entry (and the last)."""
     last = min(w.entry + max(samples, 1), len(w.time_ns)) - 1
     step = max(1, int(round(SPAN_STEP_S * w.rate_hz)))
-    return np.unique(np.append(np.arange(w.entry, last + 1, step), last))
+    index = np.arange(w.entry, last + 1, step)  # ascending, ending at or before last
+    return index if index[-1] == last else np.append(index, last)  # np.unique's, without its import of numpy.ma
 
 
 def legs_share(hexapod, station, commanded_enu, rate_enu, track_alpha_rad, track_beta_rad, rate_hz,

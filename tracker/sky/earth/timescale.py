@@ -151,12 +151,14 @@ def package_finals_path():
     except ImportError:
         raise EarthOrientationError(f"no Earth-orientation data: the {PACKAGE} package is not installed "
                                     f"(pip install {PACKAGE}), and earth_orientation.finals_file is empty") from None
-    from importlib.metadata import PackageNotFoundError, version
+    release = getattr(astropy_iers_data, "__version__", None)  # the distribution's (setuptools-scm), as metadata says
+    if release is None:  # importlib.metadata only then: its import is ~25 ms of every command
+        from importlib.metadata import PackageNotFoundError, version
 
-    try:
-        release = version(PACKAGE)
-    except PackageNotFoundError:
-        release = getattr(astropy_iers_data, "__version__", "unknown version")
+        try:
+            release = version(PACKAGE)
+        except PackageNotFoundError:
+            release = "unknown version"
     return Path(astropy_iers_data.IERS_A_FILE), f"{PACKAGE} {release}"
 
 
