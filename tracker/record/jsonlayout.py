@@ -229,30 +229,45 @@ def _place(out, start, length, step, text):
     target[...] = text
 
 
+def _pieces(text):
+    """``[(offset, table)]``: a table of byte strings (``V*``, one entry per row) cut into columns of 4, 2 and 1
+    bytes, each a ``uint32``/``uint16``/``uint8`` table (numpy gathers and copies those 2-3 times faster
+    than items of 3 or 5 bytes)."""
+    width = text.dtype.itemsize
+    raw = text.view(np.uint8).reshape(len(text), width)
+    pieces, offset = [], 0
+    for size in (4, 2, 1):
+        while width - offset >= size:
+            pieces.append((offset, np.ascontiguousarray(raw[:, offset:offset + size]).view(f"<u{size}").ravel()))
+            offset += size
+    return pieces
+
+
 def _integer_table(places):
-    """The text of every integer part of ``places`` places as written before the point, sign slot first:
-    entry ``i`` (``i < 10**places``) is ``i`` right aligned with leading spaces, entry ``10**places + i``
-    the same with ``-`` just before its first digit. Made by :func:`_write_numbers` itself."""
+    """The text of every integer part of ``places`` places as written before the point, sign slot first, as
+    :func:`_pieces`: entry ``i`` (``i < 10**places``) is ``i`` right aligned with leading spaces, entry
+    ``10**places + i`` the same with ``-`` just before its first digit. Made by :func:`_write_numbers` itself."""
     table = _TABLES.get(("integer", places))
     if table is None:
         count = 10**places
         target = np.empty((2 * count, 1, places + 2), dtype=np.uint8)
         integers = np.tile(np.arange(count, dtype=np.int64), 2).reshape(-1, 1)
         _write_numbers(target, integers, 0, np.repeat([False, True], count).reshape(-1, 1))
-        table = _TABLES[("integer", places)] = np.ascontiguousarray(target[:, 0, :places + 1]).view(
-            f"V{places + 1}").ravel()
+        table = _TABLES[("integer", places)] = _pieces(np.ascontiguousarray(target[:, 0, :places + 1]).view(
+            f"V{places + 1}").ravel())
     return table
 
 
 def _group_table(digits):
-    """The ``digits``-digit text of every integer below ``10**digits``, with its leading zeros."""
+    """The ``digits``-digit text (1, 2 or 4 digits) of every integer below ``10**digits``, with its leading zeros,
+    as one ``uint8``/``uint16``/``uint32`` table."""
     table = _TABLES.get(("group", digits))
     if table is None:
         values = np.arange(10**digits, dtype=np.int64)
         text = np.empty((len(values), digits), dtype=np.uint8)
         for place in range(digits):
             text[:, digits - 1 - place] = 48 + (values // 10**place) % 10
-        table = _TABLES[("group", digits)] = text.view(f"V{digits}").ravel()
+        table = _TABLES[("group", digits)] = text.view(f"<u{digits}").ravel()
     return table
 
 
@@ -275,12 +290,14 @@ def _write_fixed(out, start, length, width, scaled, decimals):
     else:
         integer, fraction = magnitude, None
     index = integer + (flat < 0) * 10**places
-    _place(out, start, length, width + 1, _integer_table(places)[index].reshape(n, k))
-    # the decimals in groups of up to four digits from the point on: the first group the shortest
+    for offset, table in _integer_table(places):
+        _place(out, start + offset, length, width + 1, table[index].reshape(n, k))
+    # the decimals in groups of 1, 2 and 4 digits from the point on (the binary digits of their count)
     position = start + places + 2
     remaining = decimals
-    while remaining:
-        digits = remaining % 4 or 4
+    for digits in (1, 2, 4, 4, 4, 4):
+        if remaining < digits or not remaining & digits and digits < 4:
+            continue
         remaining -= digits
         group = fraction // 10**remaining if remaining else fraction
         if remaining:
