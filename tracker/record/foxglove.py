@@ -191,9 +191,14 @@ class HexapodScene:
         """
         points, colours = self.legs(position_m, rotations, lengths_m)
         stamp_slot = self._constant.replace("%", "%%").replace(_STAMP_MARK, _STAMP)
-        template = ('{"deletions": [], "entities": [' + stamp_slot + ", "
-                    + self._legs.replace(_STAMP_MARK, _STAMP) + "]}")
+        # the base joints' numbers are the same in every message: formatted once, into the template (%.9g of
+        # the same doubles, the same text); 42 numbers a message are left to format instead of 60
+        slots = ['{"x": %.9g, "y": %.9g, "z": %.9g}'] * 12
+        slots[0::2] = [slot % point for slot, point in zip(slots[0::2], self._base_points)]
+        legs = self._legs.replace(", ".join(['{"x": %.9g, "y": %.9g, "z": %.9g}'] * 12), ", ".join(slots), 1)
+        template = '{"deletions": [], "entities": [' + stamp_slot + ", " + legs.replace(_STAMP_MARK, _STAMP) + "]}"
         seconds, nanos = _split_ns(times_ns)
         marks = self._constant.count(_STAMP_MARK)
+        tops = points.reshape(-1, 6, 6)[:, :, 3:].reshape(-1, 18)  # per leg: its platform joint's x, y, z
         return [(template % ((s, n) * marks + (s, n) + tuple(p) + tuple(c))).encode()
-                for s, n, p, c in zip(seconds, nanos, points.tolist(), colours.tolist())]
+                for s, n, p, c in zip(seconds, nanos, tops.tolist(), colours.tolist())]
