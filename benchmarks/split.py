@@ -82,7 +82,8 @@ def instrument_plan():
         wrap(plan, name, "config, elements, Earth orientation, ephemeris")
     wrap(schedule, "search_start", "config, elements, Earth orientation, ephemeris")
     wrap(schedule, "choose_pass", "pass search")
-    for name in ("sample_line_of_sight", "interpolate_line_of_sight", "pointing", "platform_angles", "_pass_track"):
+    for name in ("sample_line_of_sight", "interpolate_line_of_sight", "pointing", "platform_angles", "pass_track",
+                 "boresight_sun_separation"):
         wrap(trajectory, name, "geometry (line of sight, pointing)")
     wrap(trajectory, "plan_pass", "pose work (IK, envelopes, flags; what the main thread waits for)")
     wrap_thread(trajectory, "_pose_chunk", "pose chunks")

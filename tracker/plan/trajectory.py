@@ -24,13 +24,11 @@ from tracker.hexapod.attitude import (
     Convention,
     angles_for_boresight,
     angles_from_direction,
-    direction_from_angles,
     rotation_matrix,
     yaw_rad,
 )
 from tracker.hexapod.limits import Violation, joint_flags, leg_flags, pose_flags, within_limits
 from tracker.hexapod.posework import pose_work
-from tracker.linalg import angle_between_rad, hermite, knot_derivatives
 from tracker.plan.budget import (
     calibrated_covariance,
     calibrated_geometry_error_rad,
@@ -38,6 +36,7 @@ from tracker.plan.budget import (
     sky_terms,
 )
 from tracker.plan.motion import PHASES, Phase, timeline
+from tracker.plan.passtrack import PassTrack, boresight_sun_separation, pass_track
 from tracker.plan.violations import find_violations
 from tracker.settings import check, setting
 from tracker.sky.orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_line_of_sight, sample_line_of_sight
@@ -136,19 +135,6 @@ class Trajectory:
 
     def __len__(self):
         return len(self.time_ns)
-
-
-@dataclass(frozen=True)
-class PassTrack:
-    """The pass from rise to set at the geometry rate, for ``/pass/geometry`` and the map."""
-
-    time_ns: np.ndarray
-    offset_s: np.ndarray
-    pointing: object  # tracker.sky.pointing.Pointing
-    tracked: np.ndarray  # bool: inside the commanded window
-    satellite_latitude_deg: np.ndarray
-    satellite_longitude_deg: np.ndarray
-    satellite_height_m: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -331,13 +317,23 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     alpha, beta, phase = line.alpha_rad, line.beta_rad, line.phase
     offsets_all = line.index / rate_hz
     time_all = utc_ns(origin) + np.rint(line.index * (1e9 / rate_hz)).astype(np.int64)
-    boresight_sun = _boresight_sun_separation(observation, origin, coarse, offsets_all, alpha, beta, station,
-                                              interpolate)
-    sun_sep = boresight_sun.copy()
-    sun_sep[line.track] = sun_t[skipped:]  # the commanded direction itself while tracking
-    if acquire is not None and acquire.planned:  # the scanned boresight while scanning
-        scanned = slice(acquire.start, acquire.start + acquire.samples)
-        sun_sep[scanned] = boresight_sun[scanned]
+    side = {}  # what the main thread computes while the pool does the pose work (none of it depends on it)
+
+    def sun_separation():
+        boresight_sun = boresight_sun_separation(observation, origin, coarse, offsets_all, alpha, beta, station,
+                                                  interpolate)
+        sun_sep = boresight_sun.copy()
+        sun_sep[line.track] = sun_t[skipped:]  # the commanded direction itself while tracking
+        if acquire is not None and acquire.planned:  # the scanned boresight while scanning
+            scanned = slice(acquire.start, acquire.start + acquire.samples)
+            sun_sep[scanned] = boresight_sun[scanned]
+        side["sun_sep"] = sun_sep
+
+    def track_of_pass():
+        side["track"] = pass_track(observation, origin, coarse, track_offsets, track_ns, pointing_settings,
+                                    time_all[line.track])
+
+    side_work = [sun_separation, track_of_pass]
     position = np.asarray(hexapod.geometry.home_position_m, dtype=float)
     geometry_covariance, geometry_source = calibrated_covariance(hexapod.calibration, station)
     work, inverse = distinct_poses(alpha, beta)
@@ -370,9 +366,14 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
             jobs.append((part, pool.submit(_pose_chunk, work_alpha[part], work_beta[part], position, hexapod,
                                            geometry_covariance)))
             while len(jobs) > PENDING_CHUNKS:
+                if side_work:  # rather than wait for the chunk (numpy lets the threads run meanwhile)
+                    side_work.pop(0)()
                 collect(*jobs.pop(0))
+        while side_work:
+            side_work.pop(0)()
         for part, job in jobs:
             collect(part, job)
+    sun_sep = side["sun_sep"]
     if n < total:  # every sample gets the pose work of its distinct pose
         source = work[inverse]
         repeat = np.flatnonzero(source != np.arange(total))
@@ -410,8 +411,7 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
                                            Status.EXTRAPOLATED].index(st))
     source = orbit_source or f"the element set of {pass_.satellite} with the default orbit-uncertainty model"
     budget = concatenate([sky], hexapod.budget.orientation_rad, source, status.value, geometry_source)
-    track = _pass_track(observation, origin, coarse, track_offsets, track_ns, pointing_settings,
-                        time_all[line.track])
+    track = side["track"]
     violations = find_violations(trajectory, limits)
     events = _events(pass_, trajectory, violations, station, line, acquire)
     if progress:
@@ -444,33 +444,6 @@ def _acquire(settings, observation, origin, coarse, interpolate, offsets, time_n
                         earth_orientation_rad=eop, ages=observation.target.element_set.kind != "OEM")
     acquire, angles = plan_acquisition(settings, window)
     return acquire, (line if angles is None else with_acquire_phase(line, acquire, angles))
-
-
-def _boresight_sun_separation(observation, origin, coarse, offsets, alpha, beta, station, interpolate):
-    """The angle between the platform's boresight and the Sun at every sample (the Sun interpolated, and held
-    at the coarse run's ends for the moments outside it)."""
-    if interpolate:  # the Sun alone, as interpolate_line_of_sight interpolates it (the same doubles)
-        knots = coarse.offset_s
-        sun = hermite(knots, coarse.sun_enu, knot_derivatives(knots[1] - knots[0], coarse.sun_enu),
-                      np.clip(offsets, knots[2], knots[-3]))
-        sun_enu = sun / np.linalg.norm(sun, axis=1)[:, None]
-    else:
-        sun_enu = sample_line_of_sight(observation, origin, offsets).sun_enu
-    boresight_enu = direction_from_angles(alpha, beta) @ station.base_from_enu()
-    return angle_between_rad(boresight_enu, sun_enu)
-
-
-def _pass_track(observation, origin, coarse, offsets, time_ns, pointing_settings, trajectory_ns):
-    """The pass from rise to set (``offsets``), interpolated from ``coarse`` (None: Skyfield at each)."""
-    from tracker.sky.station import geodetic_from_itrs
-
-    g = (interpolate_line_of_sight(coarse, offsets) if coarse is not None
-         else sample_line_of_sight(observation, origin, offsets))
-    p = pointing(g, observation.station, pointing_settings)
-    lat, lon, height = geodetic_from_itrs(g.satellite_itrs_m)
-    tracked = (time_ns >= trajectory_ns[0]) & (time_ns <= trajectory_ns[-1])
-    return PassTrack(time_ns=time_ns, offset_s=offsets, pointing=p, tracked=tracked, satellite_latitude_deg=lat,
-                     satellite_longitude_deg=lon, satellite_height_m=height)
 
 
 def _events(pass_, trajectory, violations, station, line, acquire=None):
