@@ -89,7 +89,10 @@ def assert_same(json_value, proto_value, where, rel=0.0, absolute=0.0):
         for k, (a, b) in enumerate(zip(json_value, proto_value)):
             assert_same(a, b, f"{where}[{k}]", rel, absolute)
     elif isinstance(json_value, float) and not isinstance(proto_value, bool):
-        assert proto_value == pytest.approx(json_value, rel=rel, abs=absolute), where
+        # pytest.approx's own rule (equal, or within max(rel * |expected|, abs)) written out: approx built per
+        # float was 3/4 of this file's time over the twins' million floats
+        assert proto_value == json_value or abs(proto_value - json_value) <= max(rel * abs(json_value), absolute), \
+            f"{where}: {proto_value!r} != {json_value!r} (rel {rel}, abs {absolute})"
         if not rel and not absolute:
             assert math.copysign(1, proto_value) == math.copysign(1, json_value) or json_value == 0, where
     else:
