@@ -1,6 +1,6 @@
 """``tracker campaign`` on its two engines, and across a kill: the same inputs give the same bytes.
 
-A real Dask cluster (``dask scheduler`` and two ``dask worker`` processes on loopback) runs the campaign
+A real Dask cluster (``dask scheduler`` and two ``dask worker --no-nanny`` processes on loopback) runs the campaign
 of tests/campaign_scenario.py over 0.4 days (6 chunks); a local pool of one worker runs it too, killed
 by SIGKILL (its whole process group: the command and its worker) once the first chunk is on disk, then
 run again to the end. Every output of the two must be byte for byte the same, and the second run must
@@ -41,23 +41,27 @@ def cluster(tmp_path_factory):
         _wait(lambda: file.exists() and file.stat().st_size > 0, "the scheduler file")
         address = json.loads(file.read_text())["address"]
         for _ in range(2):
+            # no nanny: the campaign uses nothing of it (no restarts), and each would be one more process to
+            # start and to stop (up 4.9 -> 1.8-2.9 s, down 1.8 -> 0.3 s measured)
             processes.append(subprocess.Popen([sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
-                                               "--nworkers", "1", "--no-dashboard", "--host", "127.0.0.1",
-                                               "--local-directory", str(folder)], cwd=folder,
+                                               "--nworkers", "1", "--no-nanny", "--no-dashboard", "--host",
+                                               "127.0.0.1", "--local-directory", str(folder)], cwd=folder,
                                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         from dask.distributed import Client
 
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=GUARD_S)
         yield address
-    finally:
-        for p in reversed(processes):
-            p.terminate()
-        for p in reversed(processes):
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+    finally:  # the workers first, while their scheduler still answers their goodbye; then the scheduler
+        for group in (processes[1:], processes[:1]):
+            for p in group:
+                p.terminate()
+            for p in group:
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 def _outputs(folder):
