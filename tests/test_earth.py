@@ -377,3 +377,17 @@ def test_eop_command(tmp_path, capsys, monkeypatch):
     assert code == 0 and doc["package"] is None and doc["file"] == str(finals) and str(finals) in doc["refresh"]
     code, _, err = run(capsys, "eop", "--date", "yesterday")
     assert code == 2 and "--date: not an ISO 8601 time" in err
+
+
+def test_a_finals_file_read_again_is_the_same_table_until_it_is_written_again(tmp_path):
+    """The process-wide cache of finals files (the suite's 300 in-process commands parse the package file once):
+    the same bytes give the same object; the file rewritten, to the same size and within the file system's time
+    stamp resolution, is read afresh."""
+    end = math.floor(LAST_MEASURED[1]) - 90
+    path = excerpt(tmp_path, end - 40, end)
+    first = finals_earth_orientation(path)
+    assert finals_earth_orientation(path) is first
+    excerpt(tmp_path, end - 41, end - 1)  # the same number of rows, a day earlier: the same size
+    again = finals_earth_orientation(path)
+    assert again is not first and again.table.last_mjd == first.table.last_mjd - 1
+    assert finals_earth_orientation(path, "astropy-iers-data 0") is not again  # another name, its own object

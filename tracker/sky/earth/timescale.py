@@ -3,6 +3,7 @@ where it came from (:class:`EarthOrientation`), and the settings that choose it 
 """
 
 from dataclasses import dataclass
+import os
 from pathlib import Path
 
 import numpy as np
@@ -129,12 +130,37 @@ def timescale_of(table, dut1_shift_s=0.0):
     return ts
 
 
+#: the last few files read, by (path, package, digest of the bytes): a process that plans many passes (the test
+#: suite: some 300 commands in-process) parses the 20,000 lines (0.2 s) once, not per command; a file written
+#: again is read again (its digest, not its time stamp, which a file system may keep for milliseconds)
+_READ = {}
+
+
 def finals_earth_orientation(path, package=None):
     """Return the :class:`EarthOrientation` of an IERS ``finals2000A.all`` file (UT1-UTC and polar motion).
 
     Any contiguous excerpt of the file works: leap seconds come from Skyfield's built-in table, and
-    only UT1-UTC, the pole and their flags and errors are read (:func:`read_finals`).
+    only UT1-UTC, the pole and their flags and errors are read (:func:`read_finals`). The same bytes
+    read again in one process give the same object (nothing changes it once built).
     """
+    import hashlib
+
+    try:
+        with open(path, "rb") as f:
+            key = (os.fspath(path), package, hashlib.sha1(f.read()).digest())
+    except (OSError, TypeError, ValueError):
+        key = None  # read_finals says what is wrong
+    if key in _READ:
+        return _READ[key]
+    earth = _finals_earth_orientation(path, package)
+    if key is not None:
+        if len(_READ) >= 4:
+            _READ.pop(next(iter(_READ)))
+        _READ[key] = earth
+    return earth
+
+
+def _finals_earth_orientation(path, package):
     table = read_finals(path)
     measured = table.last_measured_mjd
     span = (f"measured to {utc_of_mjd(measured):%Y-%m-%d}, " if measured is not None else "no measured values, ") + \
