@@ -20,10 +20,22 @@ def rng():
     return np.random.default_rng(20261213)
 
 
-#: files that mostly wait on real time (three processes of a live run): collected first so that, with
-#: ``--dist loadfile``, one worker starts them at once while the other works through the rest of the suite
+#: files that mostly wait on real time (three processes of a live run): collected first so that one worker starts
+#: them at once and the others work through the rest of the suite beside it
 WAITING_FILES = ("test_loop_e2e.py",)
+
+#: the longest files of the rest, longest first (their wall time in a full suite, two workers, load 5: 60-90 s
+#: down to 20 s, ``--durations=0`` summed by file): started early, so that no long file is left to run alone at the end
+#: (the longest first is within 4/3 of the best schedule). A file not named keeps its place after these.
+LONG_FILES = ("test_cli_tolerances.py", "test_track.py", "test_plan.py", "test_recording.py", "test_oem_cli.py",
+              "test_first_run.py", "test_design.py", "test_calibrate_sightings.py", "test_protobuf.py",
+              "test_campaign_engines.py", "test_export.py", "test_campaign.py", "test_reading.py", "test_recheck.py",
+              "test_cli.py", "test_tolerances.py", "test_text.py", "test_live_stream.py")
+_RANK = {name: rank for rank, name in enumerate(WAITING_FILES + LONG_FILES)}
 
 
 def pytest_collection_modifyitems(items):
-    items.sort(key=lambda item: item.path.name not in WAITING_FILES)  # stable: the rest keeps its order
+    """Waiting files, then the long ones, then the rest in their order. ``--dist loadfile`` hands files out in
+    this order only with ``--no-loadscope-reorder`` (pyproject's addopts): xdist's default reorders the files by
+    their number of tests, which had put the two tests of the 89 s loop run last, on one worker, alone."""
+    items.sort(key=lambda item: _RANK.get(item.path.name, len(_RANK)))  # stable: the rest keeps its order
