@@ -80,6 +80,7 @@ def hello(address):
 
 def test_268_idle_connections_under_256_descriptors_do_not_kill_it(child_factory):
     child = child_factory(nofile=256)
+    first_connect = time.monotonic()  # before any accept: no overflow connection is older than the time since
     idle = [socket.create_connection(child.address, timeout=5) for _ in range(268)]
     time.sleep(0.3)
     assert child.process.poll() is None  # before the fix: OSError [Errno 24], exit 1
@@ -90,7 +91,10 @@ def test_268_idle_connections_under_256_descriptors_do_not_kill_it(child_factory
             refused += sock.recv(100) == b"ERR STATE too many connections\n"
         except OSError:
             pass
-    assert refused == 268 - 16 - MAX_OVERFLOW  # 16 more are kept a second for a STOP, then told
+    if time.monotonic() - first_connect < 0.95:  # 16 more are kept a second for a STOP, then told
+        assert refused == 268 - 16 - MAX_OVERFLOW
+    else:  # a loaded machine took a second over the above (a full suite at load 5 did): those may be told by now
+        assert 268 - 16 - MAX_OVERFLOW <= refused <= 268 - 16
     time.sleep(1.2)  # the idle ones are now older than a second: a client that says HELLO gets a place
     assert hello(child.address) == "OK tracker-sim 5000 500"
     for sock in idle:

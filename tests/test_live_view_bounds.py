@@ -444,7 +444,8 @@ def test_track_foxglove_origin_allows_that_page_and_refuses_others_with_a_line(c
     with sim_for(tracker.read_trajectory(recording)) as sim:
         host, sim_port = sim.address
         code, _, err = run(capsys, "track", "--replay", str(recording), "--controller", f"{host}:{sim_port}",
-                           "--rehearse", "0.5", "--foxglove", f"127.0.0.1:{port}",
+                           "--rehearse", "2", "--foxglove", f"127.0.0.1:{port}",  # 0.5: the viewers' three
+                           # handshakes in this process made the first setpoint late at a load of 3
                            "--foxglove-origin", "https://app.foxglove.dev", "--out", str(tmp_path / "run.mcap"))
     thread.join(TIMEOUT)
     assert code == 0, err
