@@ -169,7 +169,8 @@ def test_the_timeline_at_speed_20_and_the_latency_with_interpolated_lengths(trut
     try:
         camera = Camera(fov_rad=1.0, rate_hz=20.0, latency_s=0.2, noise_rad=0.0)  # a wide field: always in it
         result, _ = _run(rig, truth, config, camera, duration_s=1.5)
-        reports = rig.server.reports()
+        reports = rig.server.reports("OFFSET")  # a setup held up on a loaded machine starts later in the pass,
+        # whose frames near the end may leave even this field (NOSIGNAL, no offsets to compare)
     finally:
         rig.close()
     assert rig.server.violations == [] and len(reports) >= 10

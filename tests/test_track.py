@@ -382,7 +382,9 @@ def test_replay_of_a_live_run_streams_its_plan_again(rehearsal, planned, capsys,
 def test_each_fault_is_handled_and_the_recording_finalised(pass_file, planned, capsys, tmp_path, fault, options,
                                                            reason, words, last_state):
     out = tmp_path / "fault.mcap"
-    with sim_for(planned, [fault], watchdog_ms=200) as sim:
+    # the watchdog is the subject of the stalled and vanished links only; a dropped link that reconnects is held
+    # to it only by chance (a full suite at load 4 once took over 200 ms to reconnect: WATCHDOG, not "done")
+    with sim_for(planned, [fault], watchdog_ms=2000 if fault.startswith("drop") else 200) as sim:
         code, stdout, err = run(capsys, "track", "--replay", str(pass_file), *REPLAY_CONFIG,
                                 "--controller", address(sim),
                                 "--rehearse", "0.5", "--speed", "50", "--force", "--lead-s", "0.5", *options,
