@@ -56,7 +56,7 @@ def test_track_rehearse_on_the_shipped_defaults_against_controller_sim_as_the_re
     try:
         port = int(re.search(r"listening on 127\.0\.0\.1:(\d+)", sim.stderr.readline()).group(1))
         track = subprocess.run([sys.executable, "-m", "tracker", "track", *FIRST, "--controller", f"127.0.0.1:{port}",
-                                "--rehearse", "0.5", "--speed", "100", "--rate", "10", "--json"],
+                                "--rehearse", "2", "--speed", "100", "--rate", "10", "--json"],
                                cwd=tmp_path, capture_output=True, text=True, timeout=120)
         sim.send_signal(signal.SIGINT)
         assert sim.wait(20) == 0

@@ -603,7 +603,7 @@ def test_foxglove_clients_of_both_subprotocols_see_the_run_live(pass_file, plann
     with sim_for(planned) as sim:
         code, stdout, err = run(capsys, "track", "--replay", str(pass_file), *REPLAY_CONFIG,
                                 "--controller", address(sim),
-                                "--rehearse", "1.5", "--speed", "50", "--force", "--lead-s", "0.5",
+                                "--rehearse", "3", "--speed", "50", "--force", "--lead-s", "2",
                                 "--foxglove", f"127.0.0.1:{port}", "--out", str(out))
     for client in clients:
         client.join(20)
