@@ -3,7 +3,7 @@ same strings (``lineterminator="\\n"``, fields that need no quoting).
 
 Python's formatting costs ~0.3 us per number and ``csv.writer`` holds a list of strings per row: a
 10-minute 1 kHz recording has 600,000 rows of ~30 fields. Here each column is a ``(N, width + 1)``
-byte array: fixed-point numbers from :func:`tracker.record.jsonlayout._write_numbers` (the digits of
+byte array: fixed-point numbers from :func:`tracker.record.fixedpoint.write_numbers` (the digits of
 ``rint(x * 10**decimals)``, as ``f"{round(x, decimals):.{decimals}f}"`` gives them, ``-0.0000``
 included), strings padded with spaces, each field followed by a comma; the row's last comma becomes the
 line end and the padding is removed. No field may contain a space, a comma, a quote or a line end
@@ -13,7 +13,7 @@ line end and the padding is removed. No field may contain a space, a comma, a qu
 import numpy as np
 
 from tracker.exceptions import RecordingError
-from tracker.record.jsonlayout import _write_numbers
+from tracker.record.fixedpoint import write_numbers
 
 BLOCK_ROWS = 20_000  # rows formatted at a time (~5 MB of text each)
 _SPACE, _COMMA, _NEWLINE = (np.uint8(ord(c)) for c in " ,\n")
@@ -46,7 +46,7 @@ def fixed_column(values, decimals, scaled=False):
     width = 1 + digits + (decimals + 1 if decimals else 0)  # the sign's slot, the digits, the point
     n, k = scaled.shape
     block = np.empty((n, k, width + 1), dtype=np.uint8)
-    _write_numbers(block, scaled, decimals, negative)
+    write_numbers(block, scaled, decimals, negative)
     return block.reshape(n, k * (width + 1))
 
 

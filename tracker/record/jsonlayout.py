@@ -2,8 +2,8 @@
 
 ``json.dumps`` costs ~20 us per message and Python's float formatting ~0.3 us per number: at 1 kHz
 a 10-minute pass has 600,000 leg messages of ~60 numbers each. Here every number of a batch is
-written with numpy digit arithmetic into a ``(N, row_length)`` byte array: fixed decimals, right
-aligned in a field padded with spaces. Spaces between tokens are insignificant in JSON (RFC 8259
+written by numpy (:mod:`tracker.record.fixedpoint`) into a ``(N, row_length)`` byte array: fixed
+decimals, right aligned in a field padded with spaces. Spaces between tokens are insignificant in JSON (RFC 8259
 section 2), so each row is a valid JSON object that any parser reads back to the rounded values.
 ``benchmarks/bench_plan.py`` measures it against ``json.dumps``.
 
@@ -22,6 +22,9 @@ import threading
 
 import numpy as np
 
+from tracker.record.fixedpoint import place as place_text
+from tracker.record.fixedpoint import write_fixed
+
 
 @dataclass(frozen=True)
 class Field:
@@ -32,59 +35,6 @@ class Field:
     size: int = 0  # 0: a scalar; n: an array of n
     decimals: int = 6
     choices: tuple = ()  # the strings of an "enum" field; its column holds indexes into them (or the strings)
-
-
-_SPACE, _COMMA, _POINT = (np.uint8(ord(c)) for c in " ,.")
-
-
-def _write_numbers(target, scaled, decimals, negative=None):
-    """Write ``scaled`` (int64 ``(N, k)``: the values times 10**decimals) into ``target`` ``(N, k, width + 1)``:
-    fixed-point numbers of ``width`` bytes, right aligned, each followed by a comma.
-
-    A number is ``decimals`` digits after the point (no point for integers) and its integer digits
-    without leading zeros (at least one), with ``-`` just before the first digit when ``negative``
-    (default: ``scaled < 0``); the rest of the field is spaces, the first byte being the sign's slot.
-    One pass per digit place, in uint32 on the low and high nine digits: ``x // 10`` is a
-    multiplication in numpy (libdivide) where ``x % 10`` is a division, so the digit is ``x - 10 (x // 10)``;
-    a leading zero is a place whose remaining value is 0, turned into a space arithmetically.
-    """
-    width = target.shape[-1] - 1
-    places = width - 1 - (decimals + 1 if decimals else 0)  # integer places
-    magnitude = np.abs(scaled)
-    negative = (scaled < 0 if negative is None else np.asarray(negative, dtype=bool)).view(np.uint8)
-    high = no_high = None
-    if places + decimals >= 9:
-        high = magnitude // 10**9
-        magnitude = magnitude - high * 10**9
-        high = high.astype(np.uint32)
-        no_high = high == 0
-    rest = magnitude.astype(np.uint32)
-    ten, zero, space_shift, minus_shift = np.uint32(10), np.uint8(48), np.uint8(16), np.uint8(13)
-    target[..., width] = _COMMA
-    position = width - 1
-    previous = None  # leading zeros at the place before
-    for place in range(decimals + places + 1):  # the last place is the sign's slot
-        if place == 9:
-            rest = high
-        if decimals and place == decimals:
-            target[..., position] = _POINT
-            position -= 1
-        quotient = rest // ten
-        digit = (rest - quotient * ten).astype(np.uint8)
-        if place <= decimals:  # the decimals and the units digit are always written
-            target[..., position] = digit + zero
-        else:
-            lead = rest == 0
-            if place < 9 and no_high is not None:
-                lead &= no_high
-            lead = lead.view(np.uint8)
-            char = digit + zero - lead * space_shift  # '0' - 16 = ' '
-            first = lead if previous is None else lead & ~previous  # the first place after the digits
-            char += (first & negative) * minus_shift  # ' ' + 13 = '-'
-            target[..., position] = char
-            previous = lead
-        rest = quotient
-        position -= 1
 
 
 class Layout:
@@ -111,11 +61,10 @@ class Layout:
         rows of one batch have one length): the fields are measured first, then written. The rows
         start as a copy of the batch's *template* (the keys, brackets, commas, decimal points and
         padding: the same in every row, made once per set of widths), and each value's text is then
-        put in place as whole byte strings: its sign and integer digits from a table of every
-        integer part of up to four places, its decimals from tables of zero-padded groups of up to
-        four digits (:func:`_integer_table`, :func:`_group_table`), each a gather of table rows and
-        one strided copy of items of that many bytes. Wider integer parts are written digit by
-        digit (:func:`_write_numbers`), the same bytes. ``benchmarks/bench_plan.py --parts`` times it.
+        put in place as whole byte strings (:func:`tracker.record.fixedpoint.write_fixed`: its sign and
+        integer digits from a table of every integer part of up to four places, its decimals from
+        tables of zero-padded groups of digits; wider integer parts digit by digit, the same bytes).
+        ``benchmarks/bench_plan.py --parts`` times it.
         """
         n, measured = None, []
         for f in self.fields:
@@ -141,11 +90,11 @@ class Layout:
             part = out[lo:hi]
             for f, (values, decimals, width), start in zip(self.fields, measured, starts):
                 if f.kind == "bool":
-                    _place(part, start, length, width + 1, _BOOLEANS[values[lo:hi].view(np.uint8)])
+                    place_text(part, start, length, width + 1, _BOOLEANS[values[lo:hi].view(np.uint8)])
                 elif f.kind == "enum":
-                    _place(part, start, length, width + 1, values[lo:hi])
+                    place_text(part, start, length, width + 1, values[lo:hi])
                 else:
-                    _write_fixed(part, start, length, width, values[lo:hi], decimals)
+                    write_fixed(part, start, length, width, values[lo:hi], decimals)
         return out
 
     @property
@@ -175,7 +124,6 @@ class Layout:
 
 _BOOLEANS = np.array([b"false", b"true "], dtype="V5")
 SLICE_ROWS = 1024  # rows written at a time (benchmarks/bench_plan.py --parts)
-_TABLES = {}  # (kind, places) -> a table of byte strings (see _integer_table, _group_table)
 
 
 def _measure(f, value):
@@ -219,91 +167,6 @@ def _measure(f, value):
     if integer_digits + decimals > 18:
         raise ValueError(f"{f.name}: {top} has too many digits for a fixed layout")
     return scaled, decimals, 1 + integer_digits + (decimals + 1 if decimals else 0)  # sign, digits, point, decimals
-
-
-def _place(out, start, length, step, text):
-    """Copy ``text`` (``(n, k)`` of byte strings, one dtype ``V*``) into the rows of ``out`` (``(n, length)``
-    uint8): value j of row i at ``start + j * step``."""
-    n, k = text.shape
-    target = np.ndarray((n, k), dtype=text.dtype, buffer=out, offset=start, strides=(length, step))
-    target[...] = text
-
-
-def _pieces(text):
-    """``[(offset, table)]``: a table of byte strings (``V*``, one entry per row) cut into columns of 4, 2 and 1
-    bytes, each a ``uint32``/``uint16``/``uint8`` table (numpy gathers and copies those 2-3 times faster
-    than items of 3 or 5 bytes)."""
-    width = text.dtype.itemsize
-    raw = text.view(np.uint8).reshape(len(text), width)
-    pieces, offset = [], 0
-    for size in (4, 2, 1):
-        while width - offset >= size:
-            pieces.append((offset, np.ascontiguousarray(raw[:, offset:offset + size]).view(f"<u{size}").ravel()))
-            offset += size
-    return pieces
-
-
-def _integer_table(places):
-    """The text of every integer part of ``places`` places as written before the point, sign slot first, as
-    :func:`_pieces`: entry ``i`` (``i < 10**places``) is ``i`` right aligned with leading spaces, entry
-    ``10**places + i`` the same with ``-`` just before its first digit. Made by :func:`_write_numbers` itself."""
-    table = _TABLES.get(("integer", places))
-    if table is None:
-        count = 10**places
-        target = np.empty((2 * count, 1, places + 2), dtype=np.uint8)
-        integers = np.tile(np.arange(count, dtype=np.int64), 2).reshape(-1, 1)
-        _write_numbers(target, integers, 0, np.repeat([False, True], count).reshape(-1, 1))
-        table = _TABLES[("integer", places)] = _pieces(np.ascontiguousarray(target[:, 0, :places + 1]).view(
-            f"V{places + 1}").ravel())
-    return table
-
-
-def _group_table(digits):
-    """The ``digits``-digit text (1, 2 or 4 digits) of every integer below ``10**digits``, with its leading zeros,
-    as one ``uint8``/``uint16``/``uint32`` table."""
-    table = _TABLES.get(("group", digits))
-    if table is None:
-        values = np.arange(10**digits, dtype=np.int64)
-        text = np.empty((len(values), digits), dtype=np.uint8)
-        for place in range(digits):
-            text[:, digits - 1 - place] = 48 + (values // 10**place) % 10
-        table = _TABLES[("group", digits)] = text.view(f"<u{digits}").ravel()
-    return table
-
-
-def _write_fixed(out, start, length, width, scaled, decimals):
-    """Write the fixed-point text of ``scaled`` (int64 ``(n, k)``: values times ``10**decimals``) into the
-    rows of ``out``, value j of row i at ``start + j * (width + 1)``, ``width`` bytes each (the template
-    holds the point and the commas): the bytes of :func:`_write_numbers`."""
-    n, k = scaled.shape
-    places = width - 1 - (decimals + 1 if decimals else 0)
-    if places > 4:  # wider integer parts (not in tracker's messages): digit by digit
-        block = np.empty((n, k, width + 1), dtype=np.uint8)
-        _write_numbers(block, scaled, decimals)
-        _place(out, start, length, width + 1, np.ascontiguousarray(block[..., :width]).view(f"V{width}")[..., 0])
-        return
-    flat = scaled.ravel()
-    magnitude = np.abs(flat)
-    if decimals:
-        integer = magnitude // 10**decimals
-        fraction = magnitude - integer * 10**decimals
-    else:
-        integer, fraction = magnitude, None
-    index = integer + (flat < 0) * 10**places
-    for offset, table in _integer_table(places):
-        _place(out, start + offset, length, width + 1, table[index].reshape(n, k))
-    # the decimals in groups of 1, 2 and 4 digits from the point on (the binary digits of their count)
-    position = start + places + 2
-    remaining = decimals
-    for digits in (1, 2, 4, 4, 4, 4):
-        if remaining < digits or not remaining & digits and digits < 4:
-            continue
-        remaining -= digits
-        group = fraction // 10**remaining if remaining else fraction
-        if remaining:
-            fraction = fraction - group * 10**remaining
-        _place(out, position, length, width + 1, _group_table(digits)[group].reshape(n, k))
-        position += digits
 
 
 _TOKEN = re.compile(rb'[ \t\r\n]*(?:"(?:[^"\\]|\\.)*"|-?[0-9]+(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?'  # a JSON token
