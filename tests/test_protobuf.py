@@ -472,3 +472,20 @@ def test_a_rehearsal_of_a_protobuf_plan_records_protobuf_plan_channels_on_the_ru
             [e.timestamp for e in message.entities]
         assert {t.seconds * 10**9 + t.nanos for t in stamps} == {log_time}
     assert [r[3] for r in replayed["/hexapod/legs"]] == [r[3] for r in found["/hexapod/legs"]]
+
+
+def test_json_chunks_are_zstd_level_1_and_protobuf_level_2(twins):
+    """Each chunk of a JSON plan is its records compressed at zstd level 1 (smaller and faster than 2 on the
+    fixed-layout rows: tracker.record.writer.COMPRESSION_LEVELS), of a protobuf plan at level 2."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    import zstandard
+
+    for name, level in (("json", 1), ("protobuf", 2)):
+        with open(twins[name], "rb") as f:
+            chunks = [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+        assert chunks
+        for chunk in chunks:
+            assert chunk.compression == "zstd"
+            records = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+            assert zstandard.ZstdCompressor(level=level).compress(records) == chunk.data, name

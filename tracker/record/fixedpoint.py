@@ -4,8 +4,10 @@
 :func:`write_numbers` writes each number digit place by digit place; :func:`write_fixed` puts the same
 bytes in place from tables of every integer part of up to four places and of zero-padded groups of 1, 2
 or 4 digits (a gather of table entries of 1, 2 or 4 bytes and one strided copy per group; the JSON
-encoding of the 100 Hz bench pass 0.89 -> 0.42 s under cProfile, ``benchmarks/bench_plan.py``). Both: decimals after a point (none for integers), the integer digits without
-leading zeros (at least one), ``-`` just before the first digit, spaces before, the sign's slot first.
+encoding of the 100 Hz bench pass 0.89 -> 0.42 s under cProfile, ``benchmarks/bench_plan.py``).
+
+Both write decimals after a point (none for integers), the integer digits without leading zeros (at
+least one), ``-`` just before the first digit, spaces before, the sign's slot first.
 """
 
 import numpy as np
