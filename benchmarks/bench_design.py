@@ -59,6 +59,8 @@ def compare(made, shipped):
     a, b = tomllib.loads(made.decode()), tomllib.loads(shipped.decode())
     if all(a.get(table) == value for table, value in b.items()):
         added = ", ".join(sorted(set(a) - set(b)))
+        if not added:  # the same tables and values: the files differ in comments or layout only
+            return "the same design (every table and value of the shipped file; other comments)"
         return f"the same design (every table of the shipped file; the written one adds {added})"
     return ""
 
