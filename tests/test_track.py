@@ -691,7 +691,7 @@ def test_a_real_pass_waits_for_its_time_and_runs_on_the_plans_own_clock(capsys, 
 def test_a_signal_while_waiting_for_the_pass_ends_before_connecting(capsys, tmp_path):
     later = synthetic_recording(tmp_path / "later.mcap", time.time_ns() + 3600 * 10**9)
     out = tmp_path / "waited.mcap"
-    timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGTERM))
+    timer = threading.Timer(3, lambda: os.kill(os.getpid(), signal.SIGTERM))
     timer.start()
     try:
         code, _, err = run(capsys, "track", "--replay", str(later), *REPLAY_CONFIG,
