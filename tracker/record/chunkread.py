@@ -50,11 +50,7 @@ def compressed_in_order(mcap, contents, chunks, verify):
     """
     if not verify:
         for chunk in chunks:
-            opcode, content = mcap.record_at(chunk.chunk_start_offset, parsed=False)
-            if opcode != CHUNK or 9 + len(content) != chunk.chunk_length:
-                raise RecordingError(f"{mcap.path}: chunk at byte {chunk.chunk_start_offset}: the chunk index points "
-                                     f"at a record of {9 + len(content)} bytes, not a chunk of {chunk.chunk_length}")
-            yield chunk.chunk_start_offset, content
+            yield chunk.chunk_start_offset, mcap.chunk_content(chunk)
         return
     order = [chunk.chunk_start_offset for chunk in chunks]
     wanted = {chunk.chunk_start_offset: chunk for chunk in chunks}

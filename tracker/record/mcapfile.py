@@ -160,12 +160,17 @@ class McapFile:
 
     def chunk_at(self, index):
         """``(records, start, end)`` of the chunk of ``ChunkIndex`` ``index`` (:func:`decode_chunk`)."""
+        return decode_chunk(self.path, index.chunk_start_offset, self.chunk_content(index))
+
+    def chunk_content(self, index):
+        """The stored (compressed) content of the Chunk record ``ChunkIndex`` ``index`` points at, checked to be
+        a chunk of the length the index says."""
         opcode, content = self.record_at(index.chunk_start_offset, parsed=False)
         if opcode != CHUNK or 9 + len(content) != index.chunk_length:
             raise RecordingError(f"{self.path}: chunk at byte {index.chunk_start_offset}: the chunk index points at a "
                                  f"{self._name(opcode)} record of {9 + len(content)} bytes, not a chunk of "
                                  f"{index.chunk_length}")
-        return decode_chunk(self.path, index.chunk_start_offset, content)
+        return content
 
     def _summary(self):
         """The summary section, CRC-checked, as :class:`Contents`; None when the file has no Footer (cut
