@@ -137,7 +137,6 @@ def residual_from_status(track_path, config=None, time_bias_s=0.5, cross_track_m
     ``sky_t_s`` seconds since the plan's first sample."""
     from tracker.cli.common import observations
     from tracker.cli.config import load_config
-    from tracker.hexapod.kinematics import leg_offsets_m
     from tracker.plan.camera import camera_axes_enu, off_axis_rad, pointed_poses
     from tracker.sky.elements import shipped_sample
     from tracker.sky.orbit import Observation
@@ -151,7 +150,7 @@ def residual_from_status(track_path, config=None, time_bias_s=0.5, cross_track_m
     lengths_mm = np.array([s["length_mm"] for s in rows], dtype=float)
     cfg = load_config(config)
     geometry = cfg.geometry
-    position, rotation, converged = pointed_poses(lengths_mm * 1e-3 - leg_offsets_m(geometry), geometry,
+    position, rotation, converged = pointed_poses(lengths_mm * 1e-3, geometry,
                                                   np.asarray(geometry.home_position_m, dtype=float), np.eye(3))
     sky_ns = plan_start + np.rint((time_ns - run_start) * speed).astype(np.int64)
     predicted = observations(cfg, shipped_sample())[0]

@@ -72,8 +72,11 @@ def test_the_field_of_view_is_a_circle_of_half_the_field():
     assert in_field(s, axes, 2 * half).tolist() == [True, False, True, False]
 
 
-def test_the_camera_frame_from_the_legs_is_the_platform_frame_through_the_mount():
-    geometry = PlatformGeometry()
+@pytest.mark.parametrize("leg_offsets_m", [None, (4e-3, -2.5e-3, 1e-3, 0.0, -6e-3, 3e-3)])
+def test_the_camera_frame_from_the_legs_is_the_platform_frame_through_the_mount(leg_offsets_m):
+    # the legs are the actuators' lengths, as a controller reports them: with a calibration's leg offsets
+    # (eq. 11's o_i) the pose is that of the joint-centre distances, the lengths less the offsets
+    geometry = PlatformGeometry(leg_offsets_m=leg_offsets_m)
     alpha, beta = np.array([0.3, 2.0, 4.1]), np.array([0.05, 0.12, 0.2])  # the paper's ring is at 16-23 deg
     q = rotation_matrix(alpha, beta, Convention.TILT)
     position = np.broadcast_to(geometry.home_position_m, (3, 3))

@@ -37,7 +37,6 @@ import time
 
 import numpy as np
 
-from tracker.hexapod.kinematics import leg_offsets_m
 from tracker.live.actuators import hermite_length_mm
 from tracker.live.correction_record import ESTIMATE_TOPIC, OFFSETS_TOPIC, REGENERATIONS_TOPIC
 from tracker.plan.camera import camera_axes_enu, pointed_poses
@@ -100,7 +99,6 @@ class CorrectionLoop:
                        "scans": 0, "late_commits": 0}
         self.locks = []  # (exposure ns, sky offset s) of each lock and re-acquisition
         self.pose_seed = (np.asarray(loop.hexapod.geometry.home_position_m, dtype=float), np.eye(3))
-        self._offsets_m = leg_offsets_m(loop.hexapod.geometry)
         self._radius_m = float(np.mean(np.linalg.norm(loop.hexapod.geometry.platform_joints_m()[:, :2], axis=1)))
         self._stop = threading.Event()
         self._thread = None
@@ -252,7 +250,7 @@ class CorrectionLoop:
             spread_mm = float(np.max(np.abs(errors[1] - errors[0])))
         else:
             error, spread_mm = errors[0], 0.0
-        lengths_m = (commanded[-1] - error)[None] * 1e-3 - self._offsets_m
+        lengths_m = (commanded[-1] - error)[None] * 1e-3
         position, rotation, converged = pointed_poses(lengths_m, self.loop.hexapod.geometry, *self.pose_seed)
         if not converged[0]:
             return None

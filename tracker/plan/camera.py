@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from tracker.exceptions import SettingError
-from tracker.hexapod.kinematics import solve_forward
+from tracker.hexapod.kinematics import leg_offsets_m, solve_forward
 
 NS_PER_S = 1_000_000_000
 SIGMA_FLOOR_RAD = 0.1e-6  # the sigma sent with noise off: the pointed frame's own resolution (0.1 um lengths)
@@ -111,8 +111,11 @@ def lengths_at(time_ns, status_ns, status_mm):
 
 def pointed_poses(lengths_m, geometry, seed_position_m, seed_rotation):
     """Return ``(position_m (N, 3), rotation (N, 3, 3), converged (N,))``: the poses whose legs are ``lengths_m``
-    ``(N, 6)``, by Newton iteration from the seeds (the previous frame's pose, or the home pose)."""
-    found = solve_forward(lengths_m, geometry.base_joints_m(), geometry.platform_joints_m(), seed_position_m,
+    ``(N, 6)`` (the actuators' lengths, as a controller reports them: the joint-centre distances plus the
+    geometry's leg offsets, eq. (11)), by Newton iteration from the seeds (the previous frame's pose, or the
+    home pose)."""
+    joint_distances_m = np.asarray(lengths_m, dtype=float) - leg_offsets_m(geometry)
+    found = solve_forward(joint_distances_m, geometry.base_joints_m(), geometry.platform_joints_m(), seed_position_m,
                           seed_rotation)
     return found.position_m, found.rotation, found.converged & (found.position_m[:, 2] > 0.0)
 
