@@ -244,6 +244,15 @@ def test_passes_note_how_the_last_pass_is_known(tmp_path, capsys):
     code, out, err = run(capsys, "passes", "--config", str(config), "--tle", str(_tle(tmp_path, start)), "--start",
                          f"{start:%Y-%m-%dT%H:%M:%SZ}", "--json")
     assert code == 0 and "on Bulletin A predictions" in err and json.loads(out)["passes"]
+    # the bound is at the last pass's own closest range, omega dUT1 (a + rho) / rho
+    last = json.loads(out)["passes"][-1]
+    sigma_ms = float(err.split("UT1 1-sigma ")[1].split(" ms")[0])  # printed to 0.01 ms
+    rho_m = last["min_range_km"] * 1e3
+    bound_urad = 7.292115e-5 * sigma_ms * 1e-3 * (6378137.0 + rho_m) / rho_m * 1e6
+    printed = err.split("urad of pointing at its closest range, ")
+    assert printed[1].startswith(f"{last['min_range_km']:.0f} km")
+    assert float(printed[0].rsplit("up to ", 1)[1]) == pytest.approx(bound_urad, rel=0.02, abs=0.06)
+    assert last["min_range_km"] > 400.0  # not the overhead pass: 350 km would overstate it by ~10 %
 
 
 # --- agreement with an independent pipeline on the same Bulletin A -----------------------------------------

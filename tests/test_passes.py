@@ -89,6 +89,24 @@ def test_first_sample_pass_is_the_documented_one(day_of_passes):
     assert abs(first.tle_age_days) < 0.1
 
 
+def test_a_pass_closest_range_is_skyfields_range_at_culmination(day_of_passes):
+    """``min_range_km`` against Skyfield's own topocentric route (EarthSatellite - wgs84.latlon, altaz) at the
+    culmination: the same SGP4 state, another frame chain."""
+    from skyfield.api import EarthSatellite, wgs84
+
+    config, obs, found = day_of_passes
+    element_set, station = sample_element_set(), config.station
+    satellite = EarthSatellite(*element_set.tle, ts=obs.timescale)
+    topos = wgs84.latlon(station.latitude_deg, station.longitude_deg, elevation_m=station.height_m)
+    for p in found:
+        _, _, distance = (satellite - topos).at(obs.timescale.from_datetime(p.culmination_utc)).altaz()
+        assert p.min_range_km == pytest.approx(distance.km, abs=1e-3)
+        assert p.record()["min_range_km"] == round(p.min_range_km, 3)
+    # a 350 km orbit: overhead is its altitude less the station's 2.8 km; lower passes are further
+    high = max(found, key=lambda p: p.max_elevation_deg)
+    assert 340.0 < high.min_range_km < 360.0 and all(p.min_range_km >= high.min_range_km for p in found)
+
+
 
 
 def test_passes_json_contract(capsys):

@@ -114,7 +114,7 @@ def pass_record(p):
     """Return a :class:`~tracker.sky.passes.Pass` as JSON-able values that give it back exactly (:func:`pass_of`)."""
     return [p.satellite, p.catalog_number, _us(p.rise_utc), _us(p.culmination_utc), _us(p.set_utc),
             p.max_elevation_deg, _us(p.trackable_start_utc), _us(p.trackable_end_utc), p.min_sun_separation_deg,
-            p.sunlit_fraction, p.station_sun_elevation_deg, p.tle_age_days]
+            p.sunlit_fraction, p.station_sun_elevation_deg, p.tle_age_days, p.min_range_km]
 
 
 def pass_of(record):
@@ -122,9 +122,9 @@ def pass_of(record):
     from tracker.sky.passes import Pass
 
     (satellite, number, rise, culmination, set_, max_elevation, start, end, sun, sunlit, sun_elevation,
-     age) = record
+     age, *closest) = record  # a record of before min_range_km has none
     return Pass(satellite, number, _when(rise), _when(culmination), _when(set_), max_elevation, _when(start),
-                _when(end), sun, sunlit, sun_elevation, age)
+                _when(end), sun, sunlit, sun_elevation, age, *closest)
 
 
 def _finite(value, digits):

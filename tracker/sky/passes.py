@@ -64,6 +64,7 @@ class Pass:
     sunlit_fraction: float
     station_sun_elevation_deg: float
     tle_age_days: float  # the element set's age at culmination (an OEM: the time since its CREATION_DATE)
+    min_range_km: float | None = None  # the range at culmination, the pass's closest (None: not described here)
 
     @property
     def duration_s(self):
@@ -95,6 +96,7 @@ class Pass:
             "sunlit_fraction": round(self.sunlit_fraction, 4),
             "station_sun_elevation_deg": round(self.station_sun_elevation_deg, 4),
             "tle_age_days": round(self.tle_age_days, 4),
+            "min_range_km": None if self.min_range_km is None else round(self.min_range_km, 3),
         }
 
 
@@ -381,6 +383,7 @@ def _describe(observation, settings, beta_max_rad, anchor, rise, culm, set_, el_
         sunlit_fraction=float(np.mean(p.sunlit)),
         station_sun_elevation_deg=float(ends.sun_elevation_deg[0]),
         tle_age_days=element_set.age_days(at(culm)),
+        min_range_km=float(ends.range_m[0]) / 1e3,
     )
 
 

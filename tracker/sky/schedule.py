@@ -93,14 +93,15 @@ def list_passes(observation, start_utc, days, orbit_settings, pointing_settings,
     coverages = [check_coverage(observation.earth, rise_utc, set_utc, earth_settings, allow_stale,
                                 f"its pass culminating {_iso(culmination_utc)}")
                  for rise_utc, culmination_utc, set_utc in times]
-    if coverages:
-        _, note = coverage_note(coverages[-1], observation.earth)
-        if note:
-            notes.append(note.replace("the pass is", f"the last pass ({_iso(times[-1][1])}) is", 1))
     if number is not None:  # pass `number` alone is described
         return len(events), (describe_pass(observation, pointing_settings, beta_max_rad, events[number - 1])
                              if number <= len(events) else None)
-    return [describe_pass(observation, pointing_settings, beta_max_rad, event) for event in events], notes
+    passes = [describe_pass(observation, pointing_settings, beta_max_rad, event) for event in events]
+    if coverages:
+        _, note = coverage_note(coverages[-1], observation.earth, range_m=passes[-1].min_range_km * 1e3)
+        if note:
+            notes.append(note.replace("the pass is", f"the last pass ({_iso(times[-1][1])}) is", 1))
+    return passes, notes
 
 
 def choose_pass(observation, start_utc, start_given, pass_number, days, orbit_settings, pointing_settings,

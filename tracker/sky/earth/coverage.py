@@ -102,16 +102,21 @@ def ut1_pointing_bound_rad(ut1_sigma_s, range_m):
     return EARTH_ANGULAR_VELOCITY_RAD_S * ut1_sigma_s * (WGS84_A_M + range_m) / range_m
 
 
-def coverage_note(result, earth, pointing_urad=None):
+def coverage_note(result, earth, pointing_urad=None, range_m=None):
     """Return ``(level, text)`` for the operator: ``(None, None)`` measured, "note" predicted, "warning" beyond.
 
-    ``pointing_urad``: the largest Earth-orientation term of the pass's pointing budget, when known.
+    ``pointing_urad``: the largest Earth-orientation term of the pass's pointing budget, when known; else
+    the bound of :func:`ut1_pointing_bound_rad` at ``range_m``, the pass's closest range (culmination), when
+    known, and at 350 km (a 350 km satellite overhead) when not.
     """
     if result.status is Status.MEASURED:
         return None, None
-    effect = (f"{pointing_urad:.1f} urad of pointing at this pass's range and geometry" if pointing_urad is not None
-              else f"up to {ut1_pointing_bound_rad(result.ut1_sigma_s, 350e3) * 1e6:.1f} urad of pointing "
-                   "at 350 km range")
+    if pointing_urad is not None:
+        effect = f"{pointing_urad:.1f} urad of pointing at this pass's range and geometry"
+    else:
+        where = "350 km range" if range_m is None else f"its closest range, {range_m / 1e3:.0f} km"
+        bound_urad = ut1_pointing_bound_rad(result.ut1_sigma_s, 350e3 if range_m is None else range_m) * 1e6
+        effect = f"up to {bound_urad:.1f} urad of pointing at {where}"
     if result.status is Status.PREDICTED:
         return "note", (f"Earth orientation: the pass is{_beyond(result, earth)}, on Bulletin A predictions: UT1 "
                         f"1-sigma {result.ut1_sigma_s * 1e3:.2f} ms (the file's error column), {effect}")
