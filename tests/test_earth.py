@@ -12,6 +12,8 @@ import json
 import math
 from pathlib import Path
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 from test_orbit import _independent_enu
@@ -162,6 +164,52 @@ def test_a_measured_value_after_predictions_is_refused(tmp_path):
     with pytest.raises(EarthOrientationError,
                        match=r":6: a measured \(I\) UT1-UTC after the predictions \(P\) began at line 5"):
         read_finals(path)
+
+
+
+def test_the_whole_file_at_once_is_the_line_by_line_route_to_the_bit():
+    """read_finals' regular route (every line one length, all columns parsed at once) against the line route."""
+    from tracker.sky.earth.finals import _regular_rows, _rows
+
+    text = PACKAGE_FILE.read_text()
+    fast, slow = _regular_rows(text), _rows(PACKAGE_FILE, text)
+    assert fast is not None and fast[0].shape == (len(ROWS), 7)
+    assert fast[0].tobytes() == slow[0].tobytes()
+    assert fast[1].tolist() == slow[1] and fast[2].tolist() == slow[2] == [r[0] for r in ROWS]
+
+
+_FINALS_BASES = (LINES[LAST_MEASURED[0] - 8:LAST_MEASURED[0] + 8], LINES[-24:])  # measured->predicted; ->blank days
+
+
+@settings(max_examples=300, deadline=None)
+@given(base=st.sampled_from(_FINALS_BASES), edits=st.lists(st.tuples(
+    st.integers(0, 15), st.integers(0, 188), st.sampled_from(list("0123456789 .-+eIPx\r\n_")),
+    st.sampled_from(["set", "insert", "delete", "drop_line", "double_line"])), min_size=1, max_size=3))
+def test_the_regular_route_reads_what_the_line_route_reads_or_leaves_it_to_it(base, edits):
+    """Whatever an edit breaks, the regular route either gives the line route's table exactly or declines (and the
+    line route then says what is wrong): it never accepts a file the line route refuses or reads it otherwise."""
+    from tracker.sky.earth.finals import _regular_rows, _rows
+
+    lines = list(base)
+    for k, column, char, how in edits:
+        k %= len(lines)
+        line = lines[k]
+        if how == "set":
+            lines[k] = line[:column] + char + line[column + 1:]
+        elif how == "insert":
+            lines[k] = line[:column] + char + line[column:]
+        elif how == "delete":
+            lines[k] = line[:column] + line[column + 1:]
+        elif how == "drop_line" and len(lines) > 1:
+            del lines[k]
+        elif how == "double_line":
+            lines.insert(k, line)
+    text = "\n".join(lines) + "\n"
+    fast = _regular_rows(text)
+    if fast is None:
+        return
+    slow = _rows("f", text)  # must not raise: the regular route accepted it
+    assert fast[0].tobytes() == slow[0].tobytes() and fast[1].tolist() == slow[1] and fast[2].tolist() == slow[2]
 
 
 # --- the guard, on tables cut for each case ----------------------------------------------------------------

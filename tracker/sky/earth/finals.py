@@ -131,6 +131,75 @@ def read_finals(path, text=None):
         except UnicodeDecodeError as exc:
             line = data[:exc.start].count(b"\n") + 1
             raise EarthOrientationError(f"{path}:{line}: not an IERS finals file (a byte that is not ASCII)") from None
+    regular = _regular_rows(text)
+    if regular is not None:
+        values, flags, numbers = regular
+    else:
+        values, flags, numbers = _rows(path, text)
+    if len(numbers) < 2:
+        raise EarthOrientationError(f"{path}: {len(numbers)} row(s) with UT1-UTC values; an IERS finals2000A.all "
+                                    "has one per day (not a finals file?)")
+    array = {name: values[:, k] for k, name in enumerate(_COLUMNS)}
+    checks = [
+        (~np.isfinite(values).all(axis=1), lambda k: "a value is not finite"),
+        (np.abs(array["dut1"]) >= 0.9, lambda k: f"UT1-UTC {array['dut1'][k]:g} s: |UT1-UTC| must be below 0.9 s"),
+        (np.maximum(np.abs(array["x"]), np.abs(array["y"])) >= 5.0,
+         lambda k: f"pole ({array['x'][k]:g}\", {array['y'][k]:g}\"): it stays within an arcsecond of its reference"),
+        (np.min(values[:, [2, 4, 6]], axis=1) < 0.0, lambda k: "an error column is negative"),
+    ]
+    for bad, message in checks:
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise EarthOrientationError(f"{path}:{numbers[k]}: {message(k)}")
+    return FinalsTable(path=str(path), mjd=array["mjd"], dut1_s=array["dut1"], dut1_error_s=array["dut1_error"],
+                       x_arcsec=array["x"], y_arcsec=array["y"], x_error_arcsec=array["x_error"],
+                       y_error_arcsec=array["y_error"], measured=np.asarray(flags, dtype=bool),
+                       lines=np.asarray(numbers, dtype=np.int64))
+
+
+def _regular_rows(text):
+    """Return ``(values (K, 7), measured (K,), lines (K,))`` of a file whose every line has one length (the IERS
+    files' 187 columns) and is well formed, all at once; None for anything else (:func:`_rows` then reads it
+    line by line and says what is wrong). The numbers are those of ``float`` on the same columns: numpy
+    parses a column of bytes with the same correctly rounded conversion."""
+    try:
+        data = text.encode("ascii")
+    except UnicodeEncodeError:
+        return None
+    width = data.find(b"\n") + 1
+    if width < 79 or len(data) % width or data[-1:] != b"\n":
+        return None
+    table = np.frombuffer(data, dtype=np.uint8).reshape(-1, width)
+    if not np.all(table[:, -1] == ord("\n")) or np.any(table[:, :-1] == ord("\n")) or np.any(table == ord("\r")):
+        return None
+    blank = np.all(table[:, 15:78] == ord(" "), axis=1)  # days the file has no values for yet: only at its end
+    count = int(np.argmax(blank)) if blank.any() else len(table)
+    if blank[count:].size and not blank[count:].all():
+        return None
+    try:
+        mjd_all = _numbers(table, 7, 15)
+        values = np.stack([mjd_all[:count]] + [_numbers(table[:count], first - 1, last)
+                                                for first, last, _ in list(_COLUMNS.values())[1:]], axis=1)
+    except ValueError:
+        return None
+    steps = np.diff(mjd_all)
+    pm_flag, ut1_flag = table[:count, _PM_FLAG - 1], table[:count, _UT1_FLAG - 1]
+    flags_ok = np.isin(pm_flag, (ord("I"), ord("P"))).all() and np.isin(ut1_flag, (ord("I"), ord("P"))).all()
+    measured = ut1_flag == ord("I")
+    if (not flags_ok or np.any(mjd_all != np.round(mjd_all)) or np.any(steps != 1.0)
+            or np.any(measured[1:] & ~measured[:-1])):
+        return None
+    return values, measured, np.arange(1, count + 1, dtype=np.int64)
+
+
+def _numbers(table, start, stop):
+    """The numbers in columns ``[start, stop)`` (0-based) of every row of ``table`` ``(n, width)`` uint8."""
+    return np.ascontiguousarray(table[:, start:stop]).view(f"S{stop - start}")[:, 0].astype(np.float64)
+
+
+def _rows(path, text):
+    """Return ``(values (K, 7), measured, lines)`` of ``text`` read line by line, the first malformed line raising
+    :class:`EarthOrientationError` ``"FILE:LINE: what"`` (:func:`read_finals`)."""
     rows, flags, numbers = [], [], []
     empty_since = None  # the first row with a date but no values
     first_predicted = None
@@ -183,23 +252,4 @@ def read_finals(path, text=None):
             raise
         flags.append(ut1_flag == "I")
         numbers.append(number)
-    if len(numbers) < 2:
-        raise EarthOrientationError(f"{path}: {len(numbers)} row(s) with UT1-UTC values; an IERS finals2000A.all "
-                                    "has one per day (not a finals file?)")
-    values = np.array(rows, dtype=float)
-    array = {name: values[:, k] for k, name in enumerate(_COLUMNS)}
-    checks = [
-        (~np.isfinite(values).all(axis=1), lambda k: "a value is not finite"),
-        (np.abs(array["dut1"]) >= 0.9, lambda k: f"UT1-UTC {array['dut1'][k]:g} s: |UT1-UTC| must be below 0.9 s"),
-        (np.maximum(np.abs(array["x"]), np.abs(array["y"])) >= 5.0,
-         lambda k: f"pole ({array['x'][k]:g}\", {array['y'][k]:g}\"): it stays within an arcsecond of its reference"),
-        (np.min(values[:, [2, 4, 6]], axis=1) < 0.0, lambda k: "an error column is negative"),
-    ]
-    for bad, message in checks:
-        if bad.any():
-            k = int(np.flatnonzero(bad)[0])
-            raise EarthOrientationError(f"{path}:{numbers[k]}: {message(k)}")
-    return FinalsTable(path=str(path), mjd=array["mjd"], dut1_s=array["dut1"], dut1_error_s=array["dut1_error"],
-                       x_arcsec=array["x"], y_arcsec=array["y"], x_error_arcsec=array["x_error"],
-                       y_error_arcsec=array["y_error"], measured=np.array(flags, dtype=bool),
-                       lines=np.array(numbers, dtype=np.int64))
+    return np.array(rows, dtype=float).reshape(-1, len(_COLUMNS)), flags, numbers
