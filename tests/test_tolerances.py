@@ -114,3 +114,53 @@ def test_search_over_position_reaches_at_least_the_fixed_position_values(geometr
     assert np.all(np.abs(paper.position_m[:, :2]) <= 0.02 + 1e-12)
     at = paper_leg_error_m(paper.position_m, paper.alpha_rad, paper.beta_rad, geometry, budget)
     assert np.allclose(np.diag(at), paper.value_m, rtol=1e-10)
+
+
+def test_lockstep_nelder_mead_is_scipys_run_for_run():
+    # scipy's own minimize from each start is the independent route: same vertex, same value, to the bit;
+    # the objective has kinks (an absolute value) and minima on the box boundary, like the paper's number
+    from scipy.optimize import minimize
+
+    from tracker.hexapod.simplex import minimise
+
+    rng = np.random.default_rng(17)
+    centre = rng.uniform(-1.0, 1.0, (9, 3))
+    x0 = rng.uniform(-1.0, 1.0, (9, 3))
+    x0[0] = 0.0  # zero coordinates: scipy's other initial step
+    lower, upper = x0 - 0.6, x0 + 0.6
+    upper[1, 2] = x0[1, 2]  # a start on its upper bound: the initial simplex is reflected into the box
+    lower[2], upper[2] = -np.inf, np.inf
+
+    def one(x, run):
+        return np.abs(x[..., 0] - centre[run, 0]) + (x[..., 1] - centre[run, 1]) ** 2 + np.sin(3 * x[..., 2] + run)
+
+    x, value = minimise(lambda x, runs: one(x, runs), x0, lower, upper, xatol=1e-9, fatol=1e-15, maxiter=4000)
+    for run in range(len(x0)):
+        expected = minimize(lambda v, run=run: float(one(v, run)), x0[run], method="Nelder-Mead",
+                            bounds=list(zip(lower[run], upper[run])),
+                            options={"xatol": 1e-9, "fatol": 1e-15, "maxiter": 4000})
+        assert np.array_equal(x[run], expected.x) and value[run] == expected.fun, run
+    assert np.any(x == upper) and np.any(x == lower)  # some minima on the boundary, as the test means
+
+
+def test_lockstep_nelder_mead_on_the_papers_number_is_scipys(geometry, budget):
+    # the real objective, whose kinks make runs contract and shrink: every run as scipy's, to the bit (each
+    # point's value is computed elementwise, so the batch does not change it)
+    from scipy.optimize import minimize
+
+    from tracker.hexapod.simplex import minimise
+
+    legs = np.repeat(np.arange(6), 2)
+    x0 = np.stack([np.linspace(0.1, 6.0, 12), np.linspace(0.0, 2 * np.pi / 9, 12)], -1)
+    lower, upper = np.maximum(x0 - 0.05, [-np.inf, 0.0]), np.minimum(x0 + 0.05, [np.inf, 2 * np.pi / 9])
+
+    def paper(x, runs):
+        return paper_leg_error_m(geometry.home_position_m, x[:, 0], x[:, 1], geometry, budget)[
+            np.arange(len(runs)), legs[runs]]
+
+    x, value = minimise(paper, x0, lower, upper, xatol=1e-9, fatol=1e-15, maxiter=4000)
+    for run in range(len(x0)):
+        expected = minimize(lambda v, run=run: float(paper(v[None], np.array([run]))[0]), x0[run],
+                            method="Nelder-Mead", bounds=list(zip(lower[run], upper[run])),
+                            options={"xatol": 1e-9, "fatol": 1e-15, "maxiter": 4000})
+        assert np.array_equal(x[run], expected.x) and value[run] == expected.fun, run

@@ -69,36 +69,35 @@ def _local_minima(values, limit):
     return picked
 
 
-def _refine(objective, start, lower, upper):
-    """Minimise ``objective(x)`` from ``start`` within the box, Nelder-Mead (derivative-free: kinks)."""
-    from scipy.optimize import minimize  # ~0.5 s to import: only the tolerance analysis needs it
+def _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign):
+    """Return ``(value (6,), point (6, d))``: per leg the best of Nelder-Mead runs from its grid points.
 
-    result = minimize(objective, start, method="Nelder-Mead", bounds=list(zip(lower, upper)),
-                      options={"xatol": 1e-9, "fatol": 1e-15, "maxiter": 4000})
-    return result.x, float(result.fun)
-
-
-def _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign, leg):
-    """Return ``(value, point)``: the best of Nelder-Mead runs from the grid points ``starts``.
-
-    ``evaluate`` maps points ``(M, d)`` to ``(M, 6)``; ``values`` is ``sign * evaluate(points)``. Each
-    run stays within two grid steps of its start, clipped to the domain box, so it refines that
-    point's neighbourhood (its boundary and kinks included) and never loses the grid value.
+    ``evaluate`` maps points ``(M, d)`` to ``(M, 6)``; ``values`` is ``sign * evaluate(points)``;
+    ``starts[leg]`` the flat indices of that leg's starts. Each run stays within two grid steps of its
+    start, clipped to the domain box, so it refines that point's neighbourhood (its boundary and kinks
+    included: Nelder-Mead needs no derivative) and never loses the grid value. Every run of every leg
+    goes in lockstep (:func:`tracker.hexapod.simplex.minimise`, scipy's algorithm step for step), one
+    batched call of ``evaluate`` per stage.
     """
-    best_value, best_x = np.inf, None
-    for flat in starts:
-        x0 = points[flat]
-        lower = np.maximum(x0 - 2 * step, lower_box)
-        upper = np.minimum(x0 + 2 * step, upper_box)
+    from tracker.hexapod.simplex import minimise
 
-        def objective(x):
-            return sign * evaluate(x[None])[0, leg]
+    legs = np.concatenate([np.full(len(flat), leg) for leg, flat in enumerate(starts)])
+    flats = np.concatenate([np.asarray(flat, dtype=np.intp) for flat in starts])
+    x0 = points[flats]
+    lower = np.maximum(x0 - 2 * step, lower_box)
+    upper = np.minimum(x0 + 2 * step, upper_box)
 
-        x, value = _refine(objective, x0, lower, upper)
-        if values[flat, leg] <= value:
-            x, value = x0, values[flat, leg]
-        if value < best_value:
-            best_value, best_x = value, x
+    def objective(x, runs):
+        return sign * evaluate(x)[np.arange(len(runs)), legs[runs]]
+
+    x, value = minimise(objective, x0, lower, upper, xatol=1e-9, fatol=1e-15, maxiter=4000)
+    grid = values[flats, legs]
+    keep = grid <= value
+    x[keep], value[keep] = x0[keep], grid[keep]
+    best_value, best_x = np.full(6, np.inf), np.full((6, points.shape[1]), np.nan)
+    for run in range(len(legs)):  # in start order, the first of equal values, as one run after another would
+        if value[run] < best_value[legs[run]]:
+            best_value[legs[run]], best_x[legs[run]] = value[run], x[run]
     return best_value, best_x
 
 
@@ -117,12 +116,9 @@ def _extrema_over_grid(evaluate, domain, sign, candidates=6):
     values = sign * at(points)
     step = np.array([2.0 * math.pi / domain.alpha_steps, domain.beta_max_rad / max(domain.beta_steps - 1, 1)])
     lower_box, upper_box = np.array([-np.inf, 0.0]), np.array([np.inf, domain.beta_max_rad])
-    out = np.empty((6, 3))
-    for leg in range(6):
-        starts = _local_minima(values[:, leg].reshape(alpha.shape), candidates)
-        value, x = _best_refined(at, points, values, starts, step, lower_box, upper_box, sign, leg)
-        out[leg] = value * sign, x[0] % (2.0 * math.pi), x[1]
-    return out[:, 0], out[:, 1], out[:, 2]
+    starts = [_local_minima(values[:, leg].reshape(alpha.shape), candidates) for leg in range(6)]
+    value, x = _best_refined(at, points, values, starts, step, lower_box, upper_box, sign)
+    return value * sign, x[:, 0] % (2.0 * math.pi), x[:, 1]
 
 
 def paper_minima(position_m, geometry, budget, domain):
@@ -329,11 +325,9 @@ def search(geometry, budget, domain, ranges, convention):
     results = []
     for evaluate, sign in ((paper, 1.0), (worst, -1.0)):
         values = sign * evaluate(points)
-        value_out, where = np.empty(6), np.empty((6, 5))
-        for leg in range(6):
-            starts = np.argsort(values[:, leg])[:ranges.starts]
-            best, x = _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign, leg)
-            value_out[leg], where[leg] = best * sign, x
+        starts = [np.argsort(values[:, leg])[:ranges.starts] for leg in range(6)]
+        best, where = _best_refined(evaluate, points, values, starts, step, lower_box, upper_box, sign)
+        value_out = best * sign
         where[:, 0] %= 2.0 * math.pi
         results.append(LegExtrema(value_out, where[:, 0], where[:, 1], where[:, 2:5]))
     return tuple(results)
