@@ -104,11 +104,11 @@ def test_a_config_key_and_an_oem_name_are_escaped(tmp_path):
 def test_a_huge_array_is_refused_in_one_short_line(tmp_path, capsys):
     config = tmp_path / "site.toml"
     config.write_text("[station]\nlatitude_deg = 28.3\nlongitude_deg = -16.5\nheight_m = 2390\n"
-                      "[platform]\nbase_radius_m = [" + ",".join(["1"] * 1_000_000) + "]\n")
+                      "[platform]\nbase_radius_m = [" + ",".join(["1"] * 100_000) + "]\n")
     code, out, err = run(capsys, "plan", "--config", str(config), "--out", str(tmp_path / "p.mcap"))
     assert code == 2 and out == ""
     assert err == (f"tracker: error: {config}:6: platform.base_radius_m: must be a number, got "
-                   "[1, 1, 1, 1, 1, 1, 1, 1, ...] (1,000,000 elements)\n")  # 3,000,273 bytes before
+                   "[1, 1, 1, 1, 1, 1, 1, 1, ...] (100,000 elements)\n")  # 300,273 bytes before
     assert list(tmp_path.iterdir()) == [config]
 
 

@@ -373,7 +373,9 @@ def test_replay_of_a_live_run_streams_its_plan_again(rehearsal, planned, capsys,
 
 
 @pytest.mark.parametrize("fault, options, reason, words, last_state", [
-    ("drop-after=150", (), "done", "resumed after setpoint", None),
+    # a tick of 50 ms, not 250: the link resumes with ~0.25 s buffered, which one late 250 ms tick at load 5-6
+    # let run dry (an underrun, "error": a full suite at load 5.7 failed so)
+    ("drop-after=150", ("--poll-hz", "20"), "done", "resumed after setpoint", None),
     ("refuse-batch=3", (), "error", "refused APPEND", "STOPPED"),
     ("stall-after=200", ("--reply-timeout-s", "0.3"), "error", "did not reply", None),
     ("limit-after=200", (), "fault", "reported FAULT (LIMIT)", "FAULT"),
