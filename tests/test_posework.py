@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from tracker.cli.config import load_config
+from tracker.hexapod import batched
 from tracker.hexapod.attitude import rotation_matrix
 from tracker.hexapod.batched import comparators, omega_rows, symmetric_extremes, zonotope_max_norm_soa
 from tracker.hexapod.boresight import boresight_rows, max_norm_over_box
@@ -109,7 +110,7 @@ def test_zonotope_kernel_is_the_farthest_box_vertex(k, seed):
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 2**32 - 1), st.floats(0.0, 12.0))
-def test_jacobi_extremes_are_lapacks(seed, log_spread):
+def test_extremes_are_lapacks(seed, log_spread):
     rng = np.random.default_rng(seed)
     basis = np.linalg.qr(rng.normal(size=(20, 6, 6)))[0]
     values = np.exp(rng.uniform(0.0, log_spread, size=(20, 6)))  # condition up to e^12
@@ -119,6 +120,86 @@ def test_jacobi_extremes_are_lapacks(seed, log_spread):
     scale = np.abs(exact).max(axis=1)
     assert np.all(np.abs(low - exact[:, 0]) <= 1e-13 * scale)
     assert np.all(np.abs(high - exact[:, -1]) <= 1e-13 * scale)
+
+
+def _upper(a):
+    return {(i, j): a[:, i, j].copy() for i in range(a.shape[1]) for j in range(i, a.shape[1])}
+
+
+def _with_spectrum(rng, values):
+    basis = np.linalg.qr(rng.normal(size=values.shape + (values.shape[1],)))[0]
+    return np.einsum("nij,nj,nkj->nik", basis, values, basis)
+
+
+@pytest.mark.parametrize("size", [2, 3, 6])
+def test_the_tridiagonal_form_keeps_the_spectrum_and_the_sturm_counts_count(size):
+    rng = np.random.default_rng(size)
+    a = rng.normal(size=(200, size, size))
+    a = a + np.swapaxes(a, 1, 2)
+    d, e2 = batched.tridiagonal(_upper(a), size)
+    t = np.zeros_like(a)
+    idx = np.arange(size)
+    t[:, idx, idx] = d.T
+    t[:, idx[:-1], idx[1:]] = t[:, idx[1:], idx[:-1]] = np.sqrt(e2).T
+    exact = np.linalg.eigvalsh(a)
+    np.testing.assert_allclose(np.linalg.eigvalsh(t), exact, atol=1e-13 * np.abs(exact).max())
+    # between consecutive eigenvalues the count is the eigenvalues' index
+    for k in range(size + 1):
+        shift = exact[:, 0] - 1.0 if k == 0 else (exact[:, -1] + 1.0 if k == size else
+                                                  0.5 * (exact[:, k - 1] + exact[:, k]))
+        assert np.all(batched.eigenvalues_below(d, e2, shift) == k)
+
+
+@pytest.mark.parametrize("spectrum", ["sixfold within 1e-7", "sixfold exactly", "double ends", "triple ends",
+                                      "one zero", "singular by 1e-14", "spread 1e8"])
+def test_extremes_of_clusters_multiples_and_near_singular_matrices_are_lapacks(spectrum):
+    # what Laguerre's iteration finds hard: multiple extremes (linear convergence), clusters tighter than its
+    # rounding (a step can land inside), eigenvalues at zero; LAPACK's eigvalsh is the plain route
+    rng = np.random.default_rng(11)
+    n = 400
+    values = {"sixfold within 1e-7": 2.0 + 1e-7 * rng.uniform(size=(n, 6)),
+              "sixfold exactly": np.full((n, 6), 3.0),
+              "double ends": np.repeat(rng.uniform(0.5, 1.0, (n, 3)) * [1.0, 3.0, 9.0], 2, axis=1),
+              "triple ends": np.repeat(rng.uniform(0.5, 1.0, (n, 2)) * [1.0, 5.0], 3, axis=1),
+              "one zero": np.concatenate([np.zeros((n, 1)), rng.uniform(0.1, 4.0, (n, 5))], axis=1),
+              "singular by 1e-14": np.concatenate([np.full((n, 1), 1e-14), rng.uniform(0.1, 4.0, (n, 5))], axis=1),
+              "spread 1e8": np.exp(rng.uniform(0.0, np.log(1e8), (n, 6)))}[spectrum]
+    a = _with_spectrum(rng, values)
+    low, high = symmetric_extremes(_upper(a))
+    exact = np.linalg.eigvalsh(a)
+    scale = np.abs(exact).max(axis=1)
+    assert np.all(np.abs(low - exact[:, 0]) <= 1e-13 * scale)
+    assert np.all(np.abs(high - exact[:, -1]) <= 1e-13 * scale)
+
+
+def test_extremes_of_the_gram_matrices_of_near_singular_poses_are_lapacks():
+    # the paper's platform lowered towards z = 0, where every leg lies in the base plane: condition to ~1e5
+    paper = load_config("paper").hexapod
+    rng = np.random.default_rng(5)
+    n = 2000
+    alpha, beta = rng.uniform(0.0, 2.0 * np.pi, n), rng.uniform(0.0, 0.5, n)
+    z = np.asarray(paper.geometry.home_position_m)[2] * np.exp(rng.uniform(np.log(1e-4), 0.0, n))
+    position = np.stack([np.zeros(n), np.zeros(n), z], axis=1)
+    sens, _ = sensitivities(position, alpha, beta, paper.convention, paper.geometry)
+    q = rotation_matrix(alpha, beta, paper.convention)
+    jac = jacobian_from_legs(sens[..., 0:3], np.swapaxes(q @ paper.geometry.platform_joints_m().T, 1, 2))
+    gram = np.swapaxes(jac, 1, 2) @ jac
+    low, high = symmetric_extremes(_upper(gram))
+    exact = np.linalg.eigvalsh(gram)
+    assert np.sqrt(exact[:, -1] / exact[:, 0]).max() > 1e4  # the sample reaches near-singular poses
+    scale = np.abs(exact).max(axis=1)
+    assert np.all(np.abs(low - exact[:, 0]) <= 1e-13 * scale)
+    assert np.all(np.abs(high - exact[:, -1]) <= 1e-13 * scale)
+
+
+def test_extremes_of_non_finite_matrices_are_nan():
+    a = np.tile(np.eye(6), (3, 1, 1))
+    a[1, 2, 4] = a[1, 4, 2] = np.nan
+    a[2, 0, 0] = np.inf
+    low, high = symmetric_extremes(_upper(a))
+    assert low[0] == 1.0 and high[0] == 1.0
+    assert np.isnan(low[1]) and np.isnan(high[1])
+    assert not np.isfinite(high[2])
 
 
 def test_omega_rows_are_the_inverse_rows():

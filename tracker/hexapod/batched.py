@@ -9,9 +9,9 @@ arrays"), so that every step is one numpy operation on thousands of poses and no
 - :func:`zonotope_max_norm_soa`: the farthest point of a planar zonotope, exactly: the generators turned
   into one half-plane and ordered by angle by a sorting network (Batcher's odd-even merge sort,
   :func:`comparators`), then the running sums (the zonotope's vertices).
-- :func:`symmetric_extremes`: the smallest and largest eigenvalue of symmetric matrices by cyclic Jacobi
-  rotations, swept until every off-diagonal entry is below rounding (a 6x6 has no closed form; Jacobi is
-  backward stable, as LAPACK's ``syevd``: both give the eigenvalues to ``eps * |A|``).
+- :func:`symmetric_extremes`: the smallest and largest eigenvalue of symmetric matrices, by a Householder
+  reduction to tridiagonal form and Laguerre's iteration from outside the spectrum to each end (a 6x6 has
+  no closed form; both steps are backward stable, as LAPACK's ``syevd``: the eigenvalues to ``eps * |A|``).
 - :func:`omega_rows`: the rows of ``J^-1`` that give the angular velocity, from ``J = [U M]`` by
   orthogonal projections (Gram-Schmidt, each step done twice: backward stable without pivoting).
 
@@ -84,63 +84,162 @@ def zonotope_max_norm_soa(gx, gy):
         return np.sqrt(best)
 
 
-_PAIRS6 = tuple((p, q) for p in range(6) for q in range(p + 1, 6))
-MAX_SWEEPS = 30  # cyclic Jacobi converges quadratically: 5-7 sweeps for a 6x6 to rounding
+EPS = np.finfo(float).eps
+LAGUERRE_STEPS = 6  # the typical extreme needs 3-5 (cubic convergence); the rest go to LAPACK
+SETTLED = 16  # eps |T|: how near the spectrum's end a converged extreme must be (Sturm counts)
+
+
+def tridiagonal(entries, size=6):
+    """Return ``(d, e2)``: the diagonal ``(size, n)`` and squared off-diagonal ``(size - 1, n)`` of a tridiagonal
+    matrix similar to each symmetric matrix given by its upper triangle ``{(i, j): (n,)}``.
+
+    Householder reflections ``H_k = I - tau_k v_k v_k^T``, one per column (Golub & Van Loan, *Matrix
+    Computations*, 4th ed., algorithm 8.3.1): ``T = H A H`` with ``H`` orthogonal, backward stable (the
+    eigenvalues of ``T`` are those of ``A + E``, ``|E| = O(eps |A|)``, as Jacobi's or LAPACK's ``syevd``).
+    Only the squares of the off-diagonal are returned: the eigenvalues depend on nothing else.
+    """
+    a = {key: np.array(value, dtype=float) for key, value in entries.items()}
+    n = len(a[0, 0])
+    d, e2 = np.empty((size, n)), np.empty((size - 1, n))
+
+    def at(i, j):
+        return a[(i, j) if i <= j else (j, i)]
+
+    for k in range(size - 2):
+        rest = range(k + 1, size)
+        x = [at(i, k) for i in rest]  # the column below the diagonal, reflected onto its first entry
+        square = x[0] * x[0]
+        for xi in x[1:]:
+            square += xi * xi
+        norm = np.sqrt(square)
+        e2[k] = square
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = 1.0 / (norm * (norm + np.abs(x[0])))  # 2 / |v|^2, v = x + sgn(x_0) |x| e_1
+        tau[~(square > 0.0)] = 0.0  # a column already reduced: H = I
+        v = [x[0] + np.copysign(norm, x[0])] + x[1:]
+        p = []  # tau S v, S the trailing block
+        for i in rest:
+            s = at(i, k + 1) * v[0]
+            for jj in range(1, len(v)):
+                s += at(i, k + 1 + jj) * v[jj]
+            p.append(s * tau)
+        vp = v[0] * p[0]
+        for vi, pi in zip(v[1:], p[1:]):
+            vp += vi * pi
+        half = 0.5 * tau * vp
+        w = [pi - half * vi for pi, vi in zip(p, v)]
+        for ii, i in enumerate(rest):  # S - v w^T - w v^T, upper triangle
+            for jj in range(ii, len(v)):
+                a[i, k + 1 + jj] = a[i, k + 1 + jj] - v[ii] * w[jj] - w[ii] * v[jj]
+        d[k] = a[k, k]
+    d[size - 2], d[size - 1] = a[size - 2, size - 2], a[size - 1, size - 1]
+    e2[size - 2] = a[size - 2, size - 1] * a[size - 2, size - 1]
+    return d, e2
+
+
+def laguerre_root(d, e2, start, scale, steps=LAGUERRE_STEPS):
+    """Return ``(root, converged)`` ``(n,)``: the eigenvalue of each tridiagonal ``(d, e2)`` nearest ``start``,
+    ``start`` outside every eigenvalue (above the largest or below the smallest).
+
+    Laguerre's iteration on the characteristic polynomial ``p(x) = det(T - x I)`` (its three-term
+    recurrence and the recurrences of ``p'`` and ``p''``): for a polynomial with real roots only it moves
+    monotonically from outside them to the nearest, cubically near a simple root (Wilkinson, *The
+    Algebraic Eigenvalue Problem*, 7.12; Press et al., *Numerical Recipes*, 9.5). Stops at a step below
+    ``2 eps scale`` (``scale`` ``(n,)``: a bound on ``|T|``: the root is then as accurate as ``T`` is), at
+    most ``steps`` steps; ``converged`` False where it did not stop (a multiple extreme eigenvalue, where
+    the convergence is only linear). NaN entries give a converged NaN.
+    """
+    size = len(d)
+    x = np.array(start, dtype=float)
+    root, converged = x.copy(), np.zeros(len(x), dtype=bool)
+    index = np.arange(len(x))
+    for _ in range(steps):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # non-finite matrices: NaN
+            p0, p1 = np.ones_like(x), d[0] - x
+            dp0, dp1 = np.zeros_like(x), -np.ones_like(x)
+            ddp0, ddp1 = np.zeros_like(x), np.zeros_like(x)
+            for k in range(1, size):
+                t, b = d[k] - x, e2[k - 1]
+                p0, p1 = p1, t * p1 - b * p0
+                dp0, dp1 = dp1, t * dp1 - b * dp0 - p0
+                ddp0, ddp1 = ddp1, t * ddp1 - b * ddp0 - 2.0 * dp0
+            g = dp1 / p1  # p'/p
+            h = g * g - ddp1 / p1  # -(p'/p)'
+            step = size / (g + np.copysign(np.sqrt(np.maximum((size - 1) * (size * h - g * g), 0.0)), g))
+        step[p1 == 0.0] = 0.0  # on a root
+        x = x - step
+        done = ~(np.abs(step) > 2.0 * EPS * scale)  # NaN counts as done: it has nothing to converge to
+        if done.any():
+            root[index[done]], converged[index[done]] = x[done], True
+            keep = ~done
+            if not keep.any():
+                return root, converged
+            index, x, scale, d, e2 = index[keep], x[keep], scale[keep], d[:, keep], e2[:, keep]
+    root[index] = x
+    return root, converged
+
+
+def eigenvalues_below(d, e2, shift):
+    """Return ``(n,)`` int: how many eigenvalues of each tridiagonal ``(d, e2)`` are below ``shift`` ``(n,)``.
+
+    Sylvester's law of inertia: the negative pivots of ``T - shift I = L D L^T`` (Sturm's count; Golub & Van
+    Loan 8.4.1), a zero pivot taken as the least negative number (LAPACK's ``dstebz`` does likewise).
+    """
+    count = np.zeros(len(shift), dtype=np.int64)
+    pivot = None
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for k in range(len(d)):
+            pivot = d[k] - shift if k == 0 else d[k] - shift - e2[k - 1] / pivot
+            pivot[pivot == 0.0] = -TINY
+            count += pivot < 0.0
+    return count
 
 
 def symmetric_extremes(entries, size=6):
     """Return ``(lambda_min, lambda_max)`` ``(n,)`` of symmetric matrices given by their upper triangles.
 
-    ``entries``: ``{(i, j): (n,) array}`` for ``0 <= i <= j < size``. Cyclic Jacobi rotations (the classical
-    rotation of Rutishauser, ``t = sgn(theta) / (|theta| + sqrt(theta^2 + 1))``) sweep every pair until the
-    off-diagonal part of every matrix is below ``1e-17`` of its diagonal (then each diagonal entry is an
-    eigenvalue to ``eps * |A|``, Weyl's bound), at most :data:`MAX_SWEEPS` sweeps. Converged matrices leave
-    the batch. NaN entries give NaN.
+    ``entries``: ``{(i, j): (n,) array}`` for ``0 <= i <= j < size``. Each matrix is reduced to a tridiagonal
+    ``T`` (:func:`tridiagonal`), and its two extreme eigenvalues found by :func:`laguerre_root`: the
+    largest from Gershgorin's upper bound, the smallest from 0 where ``T`` is positive definite (every pivot
+    of ``T = L D L^T`` positive: 0 is then below every eigenvalue and nearest the smallest) or Gershgorin's
+    lower bound. Two Sturm counts each (:func:`eigenvalues_below`) confirm that it is the end of the spectrum
+    to :data:`SETTLED` ``eps |T|``. The few where either did not converge within :data:`LAGUERRE_STEPS` (a
+    multiple extreme eigenvalue: a symmetric platform at a symmetric pose) or is not confirmed (a cluster
+    tighter than rounding lets Laguerre see) are given by LAPACK's ``eigvalsh``. Either way
+    the eigenvalues are those of ``A + E``, ``|E| = O(eps |A|)``, as LAPACK's ``syevd`` gives them (the
+    Jacobi sweeps this replaced did the same in 2.4x the time: ``benchmarks/bench_pose.py``). NaN entries
+    give NaN.
     """
-    pairs = _PAIRS6 if size == 6 else tuple((p, q) for p in range(size) for q in range(p + 1, size))
-    a = {key: np.array(value, dtype=float) for key, value in entries.items()}
-    n = len(a[0, 0])
-    lam_min, lam_max = np.full(n, np.nan), np.full(n, np.nan)
-    index = np.arange(n)
-    for sweep in range(MAX_SWEEPS):
-        for p, q in pairs:
-            apq = a[p, q]
-            app, aqq = a[p, p], a[q, q]
-            d = aqq - app
-            twice = apq + apq
-            with np.errstate(over="ignore", invalid="ignore"):
-                t = twice / (np.abs(d) + np.sqrt(d * d + twice * twice) + TINY)  # tan of the rotation
-            t = np.copysign(t, t * d)  # the sign of theta = d / (2 apq): of d times apq
-            c = 1.0 / np.sqrt(t * t + 1.0)
-            s = t * c
-            shift = t * apq
-            a[p, p] = app - shift
-            a[q, q] = aqq + shift
-            a[p, q] = np.zeros_like(apq)
-            for r in range(size):
-                if r == p or r == q:
-                    continue
-                kp, kq = (r, p) if r < p else (p, r), (r, q) if r < q else (q, r)
-                x, y = a[kp], a[kq]
-                a[kp] = c * x - s * y
-                a[kq] = s * x + c * y
-        if sweep < 3:
-            continue
-        off = sum(a[key] * a[key] for key in pairs)
-        diag = sum(a[k, k] * a[k, k] for k in range(size))
-        done = ~(off > 1e-34 * diag)  # NaN counts as done: it has nothing to converge to
-        if done.any() or sweep == MAX_SWEEPS - 1:
-            if sweep == MAX_SWEEPS - 1:
-                done[:] = True
-            diagonal = np.stack([a[k, k][done] for k in range(size)])
-            lam_min[index[done]] = diagonal.min(axis=0)
-            lam_max[index[done]] = diagonal.max(axis=0)
-            if done.all():
-                break
-            keep = ~done
-            index = index[keep]
-            a = {key: value[keep] for key, value in a.items()}
-    return lam_min, lam_max
+    d, e2 = tridiagonal(entries, size)
+    e = np.sqrt(e2)
+    radius = np.zeros_like(d)
+    radius[:-1] += e
+    radius[1:] += e
+    with np.errstate(invalid="ignore"):
+        upper, lower = (d + radius).max(axis=0), (d - radius).min(axis=0)
+    scale = np.maximum(np.abs(upper), np.abs(lower))
+    pivot, definite = d[0], d[0] > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for k in range(1, size):
+            pivot = d[k] - e2[k - 1] / pivot
+            definite &= pivot > 0.0
+    high, high_done = laguerre_root(d, e2, upper, scale)
+    low, low_done = laguerre_root(d, e2, np.where(definite, 0.0, lower), scale)
+    # Sturm counts: each end within SETTLED of the spectrum's (rounding can carry a step from outside a tight
+    # cluster into it, where it then converges to an inner eigenvalue)
+    margin = SETTLED * EPS * scale
+    sure = ((eigenvalues_below(d, e2, low - margin) == 0) & (eigenvalues_below(d, e2, low + margin) > 0)
+            & (eigenvalues_below(d, e2, high + margin) == size) & (eigenvalues_below(d, e2, high - margin) < size))
+    slow = np.flatnonzero(~(high_done & low_done & sure) & np.isfinite(scale))
+    if len(slow):
+        a = np.empty((len(slow), size, size))
+        for (i, j), value in entries.items():
+            a[:, i, j] = a[:, j, i] = np.asarray(value, dtype=float)[slow]
+        finite = np.isfinite(a).all(axis=(1, 2))
+        values = np.full((len(slow), size), np.nan)
+        values[finite] = np.linalg.eigvalsh(a[finite])
+        low[slow], high[slow] = values[:, 0], values[:, -1]
+    return low, high
 
 
 def _dot(a, b):
