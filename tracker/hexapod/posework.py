@@ -124,22 +124,34 @@ def actuator_error_rad(across, tolerance_m):
         return finite_or_inf(zonotope_max_norm_soa(across[0] * tolerance_m, across[1] * tolerance_m))
 
 
-def geometry_parts(legs, base_joints_m, platform_joints_m, tolerances):
+def joint_sensitivities(legs, base_joints_m, platform_joints_m):
+    """Return ``(radial_b, radial_p, tangent_b, tangent_p)`` ``(6, n)`` each: ``u_i . e_B``, ``u_i . Q e_p``,
+    ``R_B u_i . t_B``, ``R_p u_i . Q t_p`` (the radial and tangential unit vectors of each joint): columns 3..6 of
+    :func:`~tracker.hexapod.envelopes.sensitivities` up to sign, shared by :func:`envelopes` and
+    :func:`geometry_parts` (each ``(6, n)`` product once, not twice)."""
+    u, q = legs.unit, legs.q
+    r_b, radial_b, tangent_b = polar_joints(base_joints_m)
+    r_p, radial_p, tangent_p = polar_joints(platform_joints_m)
+    return (_dot3(u, tuple(radial_b[:, k, None] for k in range(3))), _dot3(u, _turned(q, radial_p)),
+            r_b[:, None] * _dot3(u, tuple(tangent_b[:, k, None] for k in range(3))),
+            r_p[:, None] * _dot3(u, _turned(q, tangent_p)))
+
+
+def geometry_parts(legs, base_joints_m, platform_joints_m, tolerances, sensitivities=None):
     """Return ``(radius, joint)``: the leg-length errors of the geometric tolerances, ``(6, n)`` each.
 
     ``radius`` ``(2, 6, n)``: dc_i/dR_B dR_B and dc_i/dR_p dR_p (signed: R_B and R_p move all six legs
     together); ``joint`` ``(6, n)``: ``|dc_i/dtheta_i| dtheta_i + |dc_i/deta_i| deta_i`` (each moves leg i only).
-    Columns 3..6 of :func:`~tracker.hexapod.envelopes.sensitivities`; ``tolerances`` its ``(6, 9)``.
+    Columns 3..6 of :func:`~tracker.hexapod.envelopes.sensitivities`; ``tolerances`` its ``(6, 9)``;
+    ``sensitivities``: :func:`joint_sensitivities` of these legs, if already computed.
     """
-    u, q = legs.unit, legs.q
-    r_b, radial_b, tangent_b = polar_joints(base_joints_m)
-    r_p, radial_p, tangent_p = polar_joints(platform_joints_m)
+    if sensitivities is None:
+        sensitivities = joint_sensitivities(legs, base_joints_m, platform_joints_m)
+    e3, e4, e5, e6 = sensitivities
     t = np.asarray(tolerances, dtype=float)[:, :, None]
-    s3 = -_dot3(u, tuple(radial_b[:, k, None] for k in range(3)))
-    s4 = _dot3(u, _turned(q, radial_p))
-    s5 = -r_b[:, None] * _dot3(u, tuple(tangent_b[:, k, None] for k in range(3)))
-    s6 = r_p[:, None] * _dot3(u, _turned(q, tangent_p))
-    return np.stack([s3 * t[:, 3], s4 * t[:, 4]]), np.abs(s5) * t[:, 5] + np.abs(s6) * t[:, 6]
+    # dc/dR_B = -u . e_B and dc/dtheta = -R_B u . t_B: negation is exact, so these are the doubles of the
+    # sensitivities' own expressions
+    return np.stack([-e3 * t[:, 3], e4 * t[:, 4]]), np.abs(e5) * t[:, 5] + np.abs(e6) * t[:, 6]
 
 
 def geometry_error_rad(across, radius, joint, tolerance_m=0.0):
@@ -155,18 +167,16 @@ def geometry_error_rad(across, radius, joint, tolerance_m=0.0):
         return finite_or_inf(zonotope_max_norm_soa(gx, gy))
 
 
-def envelopes(legs, base_joints_m, platform_joints_m, dq_alpha, dq_beta, tolerances):
+def envelopes(legs, base_joints_m, platform_joints_m, dq_alpha, dq_beta, tolerances, sensitivities=None):
     """Return ``(worst, rss)`` ``(6, n)``, metres: :func:`~tracker.hexapod.envelopes.envelope_worst_m` and
-    :func:`~tracker.hexapod.envelopes.envelope_rss_m` of the nine sensitivities, from the legs' components."""
-    u, q = legs.unit, legs.q
-    r_b, radial_b, tangent_b = polar_joints(base_joints_m)
-    r_p, radial_p, tangent_p = polar_joints(platform_joints_m)
+    :func:`~tracker.hexapod.envelopes.envelope_rss_m` of the nine sensitivities, from the legs' components
+    (``sensitivities``: :func:`joint_sensitivities` of these legs, if already computed)."""
+    u = legs.unit
+    if sensitivities is None:
+        sensitivities = joint_sensitivities(legs, base_joints_m, platform_joints_m)
+    e3, e4, e5, e6 = sensitivities
     t = np.asarray(tolerances, dtype=float)[:, :, None]
-    terms = [u[0] * t[:, 0], u[1] * t[:, 1], u[2] * t[:, 2],
-             _dot3(u, tuple(radial_b[:, k, None] for k in range(3))) * t[:, 3],
-             _dot3(u, _turned(q, radial_p)) * t[:, 4],
-             r_b[:, None] * _dot3(u, tuple(tangent_b[:, k, None] for k in range(3))) * t[:, 5],
-             r_p[:, None] * _dot3(u, _turned(q, tangent_p)) * t[:, 6],
+    terms = [u[0] * t[:, 0], u[1] * t[:, 1], u[2] * t[:, 2], e3 * t[:, 3], e4 * t[:, 4], e5 * t[:, 5], e6 * t[:, 6],
              _dot3(u, _turned(dq_alpha, platform_joints_m)) * t[:, 7],
              _dot3(u, _turned(dq_beta, platform_joints_m)) * t[:, 8]]
     worst = np.abs(terms[0])
@@ -286,7 +296,8 @@ def pose_work(alpha_rad, beta_rad, position_m, hexapod, geometry_error=True):
         out["length"][part] = distance + geometry.leg_offsets()
         legs = Legs.of(q, qp, legs_, distance)
         dq_alpha, dq_beta = rotation_derivatives(a, b, convention)
-        worst, rss = envelopes(legs, base, platform, dq_alpha, dq_beta, tolerances)
+        sensitivities = joint_sensitivities(legs, base, platform)
+        worst, rss = envelopes(legs, base, platform, dq_alpha, dq_beta, tolerances, sensitivities)
         out["worst"][part], out["rss"][part] = worst.T, rss.T
         rows, gram = legs.rows()
         out["condition"][part] = condition_of(gram)
@@ -294,7 +305,7 @@ def pose_work(alpha_rad, beta_rad, position_m, hexapod, geometry_error=True):
         across = across_boresight(rows, boresight)
         out["error"][part] = actuator_error_rad(across, hexapod.actuator_tolerance_m)
         if geometry_error:
-            radius, joint = geometry_parts(legs, base, platform, tolerances)
+            radius, joint = geometry_parts(legs, base, platform, tolerances, sensitivities)
             out["geometry"][part] = geometry_error_rad(across, radius, joint)
         else:
             out["geometry"][part] = np.nan
