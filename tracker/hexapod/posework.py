@@ -217,7 +217,11 @@ def joints(legs, position_m, base_joints_m, platform_joints_m, home_position_m, 
         platform_angle = cone_angle(leg, _turned(q, home))
     else:  # Q z
         platform_angle = cone_angle(leg, (q[:, 0, 2], q[:, 1, 2], q[:, 2, 2]))
-    pairs = pair_distances(leg, b[:, :, None])
+    n = leg[0].shape[1]
+    pairs = np.empty((len(PAIRS), n))
+    for start in range(0, n, PAIR_POSES):  # its (15, n) temporaries are 2.5x the others': a smaller block
+        part = slice(start, start + PAIR_POSES)
+        pairs[:, part] = pair_distances(tuple(c[:, part] for c in leg), b[:, :, None])
     nearest = np.stack([np.min(pairs[list(ks)], axis=0) for ks in _LEG_PAIRS])
     height = np.asarray(position_m, dtype=float)[:, 2] + legs.qp[2]
     return JointState(base_angle_rad=base_angle.T, platform_angle_rad=platform_angle.T,
@@ -250,6 +254,9 @@ def pair_distances(leg, base):
 
 
 BLOCK_POSES = 4096  # poses per pass of the kernels: their (6, n) temporaries (~200 of them) stay in cache
+#: poses per pass of pair_distances, whose ~60 (15, n) temporaries outgrow the cache at BLOCK_POSES: 0.68 against
+#: 1.17 us a pose (medians of 40 alternate runs)
+PAIR_POSES = 1024
 
 
 @dataclass(frozen=True)
@@ -285,7 +292,7 @@ def pose_work(alpha_rad, beta_rad, position_m, hexapod, geometry_error=True):
     boresight_local = None if geometry.boresight_rad is None else geometry.boresight()
     out = {name: np.empty((n, 6)) for name in ("length", "worst", "rss", "base", "platform", "nearest", "height")}
     out.update({name: np.empty(n) for name in ("condition", "error", "geometry")})
-    pairs = np.empty((n, 15))
+    pairs = np.empty((15, n))  # returned as its (n, 15) transpose: no strided copy per block
     for start in range(0, n, BLOCK_POSES):
         part = slice(start, min(start + BLOCK_POSES, n))
         a, b = alpha[part], beta[part]
@@ -313,8 +320,8 @@ def pose_work(alpha_rad, beta_rad, position_m, hexapod, geometry_error=True):
                        limits.platform_joint_axis)
         out["base"][part], out["platform"][part] = state.base_angle_rad, state.platform_angle_rad
         out["nearest"][part], out["height"][part] = state.nearest_leg_m, state.platform_joint_height_m
-        pairs[part] = state.pair_distance_m
-    state = JointState(base_angle_rad=out["base"], platform_angle_rad=out["platform"], pair_distance_m=pairs,
+        pairs[:, part] = state.pair_distance_m.T
+    state = JointState(base_angle_rad=out["base"], platform_angle_rad=out["platform"], pair_distance_m=pairs.T,
                        nearest_leg_m=out["nearest"], platform_joint_height_m=out["height"])
     return PoseWork(length_m=out["length"], worst_m=out["worst"], rss_m=out["rss"], condition=out["condition"],
                     pointing_error_rad=out["error"], geometry_error_rad=out["geometry"], joints=state)
