@@ -351,3 +351,40 @@ def test_median_is_numpys_without_numpy_ma(rng):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert np.isnan(median(np.zeros(0))) and np.isnan(np.median(np.zeros(0)))
+
+
+def test_the_budget_totals_are_the_stacked_sums_bit_for_bit():
+    """total_worst_rad and total_rss_rad, added term by term (no (6, N) stack), are the doubles of the stacked
+    sums they replaced, inf and NaN terms included."""
+    from tracker.plan.budget import TERMS, PointingBudget
+
+    rng = np.random.default_rng(17)
+    n = 1001
+    terms = {f"{name}_rad": rng.lognormal(-8.0, 3.0, n) for name in TERMS}
+    terms["hexapod_actuator_rad"][5] = np.inf
+    terms["orbit_rad"][7] = np.nan
+    terms["refraction_rad"][9] = 1e200  # its square overflows
+    budget = PointingBudget(**terms, orbit_sigma_rtn_m=np.zeros((n, 3)), element_set_age_days=np.zeros(n),
+                            ut1_sigma_s=np.zeros(n), earth_orientation_ut1_rad=np.zeros(n),
+                            angular_rate_rad_s=np.zeros(n), budget_rad=3.5e-3, orbit_source="test",
+                            earth_orientation_status="measured")
+    stacked = np.stack([terms[f"{name}_rad"] for name in TERMS])
+    worst = np.sum(stacked, axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        rss = np.sqrt(np.sum(stacked**2, axis=0))
+    rss = np.where(np.isnan(rss), np.inf, rss)
+    assert np.array_equal(budget.total_worst_rad, worst, equal_nan=True)
+    assert np.array_equal(budget.total_rss_rad, rss)
+    assert np.isinf(budget.total_rss_rad[[5, 7, 9]]).all()
+    assert budget.total_worst_rad is budget.total_worst_rad  # computed once
+
+
+def test_the_deciding_terms_counts_are_argmax_of_the_stack_a_block_at_a_time():
+    from tracker.plan.budget import _largest_term_counts
+
+    rng = np.random.default_rng(3)
+    terms = [rng.integers(0, 4, 1000).astype(float) for _ in range(6)]  # many ties: the first of equals wins
+    mask = rng.random(1000) < 0.7
+    expected = np.bincount(np.argmax(np.stack(terms)[:, mask], axis=0), minlength=6)
+    assert np.array_equal(_largest_term_counts(terms, mask, rows=64), expected)
+    assert np.array_equal(_largest_term_counts(terms, np.zeros(1000, dtype=bool), rows=64), np.zeros(6))

@@ -86,3 +86,24 @@ def test_a_near_singular_pose_is_called_meaningless_by_tolerances_pose(capsys):
     assert "first-order boresight error means nothing" in out and "121.7004 mrad" not in out
     code, out, _ = run(capsys, "tolerances", "--config", "paper", "--pose", "150,22.5", "--json")
     assert json.loads(out)["pointing_error_mrad"] == pytest.approx(121.7004, abs=1e-4)  # the number stays in --json
+
+
+def test_an_extreme_taken_a_block_at_a_time_is_the_whole_arrays(monkeypatch):
+    """The summary's extremes of a function of an (N, 6) array, taken ROWS samples at a time, pick the element
+    np.argmax / np.argmin of the whole would: the first of equals (across blocks too) and the first NaN."""
+    from tracker.plan import summary
+
+    rng = np.random.default_rng(5)
+    time_ns = np.arange(50, dtype=np.int64) * 10**9
+    values = rng.integers(-3, 4, (50, 6)).astype(float)
+    for smallest in (False, True):
+        for of in (np.abs, lambda v: 2.0 - v):
+            whole = summary._extreme(of(values), time_ns, 1e3, smallest=smallest)
+            for rows in (1, 7, 64):
+                monkeypatch.setattr(summary, "ROWS", rows)
+                assert summary._extreme(values, time_ns, 1e3, smallest=smallest, of=of) == whole
+    values[20, 3] = values[33, 1] = np.nan
+    whole = summary._extreme(np.abs(values), time_ns)
+    monkeypatch.setattr(summary, "ROWS", 8)
+    assert summary._extreme(values, time_ns, of=np.abs) == whole
+    assert whole == {"value": None, "time_utc": whole["time_utc"], "leg": 4}

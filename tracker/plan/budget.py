@@ -33,6 +33,7 @@ terms is the conservative reading an operator wants for a go / no-go.
 """
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 import math
 
 import numpy as np
@@ -70,15 +71,29 @@ class PointingBudget:
         """Return ``{term: (N,) rad}`` in the order of :data:`TERMS`."""
         return {name: getattr(self, f"{name}_rad") for name in TERMS}
 
-    @property
+    @cached_property
     def total_worst_rad(self):
-        return np.sum(np.stack(list(self.terms().values())), axis=0)
+        """(N,) rad: the terms' sum. Added term by term into one array, in the order of :data:`TERMS`: the doubles
+        of ``np.sum(np.stack(terms), axis=0)`` (which adds the rows in that order), with no (6, N) stack
+        (28 MB at 1 kHz). Computed once: the summary and the recording both read it."""
+        terms = list(self.terms().values())
+        total = terms[0] + terms[1]
+        for values in terms[2:]:
+            total += values
+        return total
 
-    @property
+    @cached_property
     def total_rss_rad(self):
+        """(N,) rad: the root of the terms' sum of squares, summed term by term as :attr:`total_worst_rad`; inf
+        where it overflows or a term is NaN."""
+        terms = list(self.terms().values())
         with np.errstate(over="ignore", invalid="ignore"):
-            total = np.sqrt(np.sum(np.stack(list(self.terms().values())) ** 2, axis=0))
-        return np.where(np.isnan(total), np.inf, total)
+            total = terms[0] ** 2
+            for values in terms[1:]:
+                total += values**2
+            np.sqrt(total, out=total)
+        total[np.isnan(total)] = np.inf
+        return total
 
     @property
     def within_budget(self):
@@ -282,15 +297,14 @@ def summarize_budget(budget, time_ns, condition=None, condition_max=math.inf):
                                      "alone_over_budget_samples": int(np.sum(~(values <= b))),
                                      "max_regular": _finite(np.max(values[regular]) * 1e6) if regular.any() else None,
                                      "at_near_singular_pose": bool(singular[k])}
-    stacked = np.stack(list(terms.values()))  # (6, N)
-    peaks = np.max(stacked, axis=1)
+    peaks = np.array([np.max(values) for values in terms.values()])
     largest = f"{TERMS[int(np.argmax(peaks))]}_urad"
     worst, rss = budget.total_worst_rad, budget.total_rss_rad
     outside = ~budget.within_budget
     stretches = [{"start_utc": _iso(time_ns[a]), "end_utc": _iso(time_ns[z - 1]), "samples": int(z - a),
                   "max_total_worst_urad": _finite(np.max(worst[a:z]) * 1e6)} for a, z in windows(outside)]
     if outside.any():
-        winners = np.bincount(np.argmax(stacked[:, outside], axis=0), minlength=len(TERMS))
+        winners = _largest_term_counts(list(terms.values()), outside)
         deciding_index = int(winners.argmax())
         deciding = f"{TERMS[deciding_index]}_urad"
         wins = int(winners[deciding_index])
@@ -339,6 +353,20 @@ def summarize_budget(budget, time_ns, condition=None, condition_max=math.inf):
         "statistics": "hexapod terms: worst case over their tolerances; orbit, earth_orientation, refraction: "
                       "1 sigma; point_ahead_model: exact; total_worst: their sum; total_rss: root sum of squares",
     }
+
+
+def _largest_term_counts(terms, mask, rows=65536):
+    """Return, per term, at how many samples of ``mask`` it is the largest (the first of equals, as np.argmax),
+    ``(len(terms),)`` int: ``np.bincount(np.argmax(np.stack(terms)[:, mask], axis=0))``, a block of samples at
+    a time (no (6, N) stack)."""
+    counts = np.zeros(len(terms), dtype=np.int64)
+    for start in range(0, len(mask), rows):
+        part = slice(start, start + rows)
+        chosen = mask[part]
+        if chosen.any():
+            block = np.stack([values[part][chosen] for values in terms])
+            counts += np.bincount(np.argmax(block, axis=0), minlength=len(terms))
+    return counts
 
 
 def _shown(term, name):

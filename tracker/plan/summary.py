@@ -17,12 +17,33 @@ def _iso(ns):
     return iso_ns(ns, 3)
 
 
-def _extreme(values, time_ns, unit_scale=1.0, smallest=False):
-    """``{"value", "leg", "time_utc"}`` of the largest (or smallest) element of ``values`` (N,) or (N, 6)."""
+ROWS = 65536  # samples at a time of a value made from a trajectory's arrays: no (N, 6) temporary (37 MB at 1 kHz)
+
+
+def _extreme(values, time_ns, unit_scale=1.0, smallest=False, of=None):
+    """``{"value", "leg", "time_utc"}`` of the largest (or smallest) element of ``values`` (N,) or (N, 6).
+
+    ``of``: a function of a block of ``values`` (``values[lo:hi]``) whose result is the value taken instead
+    (``np.abs``, ``x - limit``: element by element), evaluated :data:`ROWS` samples at a time. The element
+    chosen is ``np.argmax``'s (``np.argmin``'s) over the whole: the first of equals, the first NaN if any.
+    """
     v = np.asarray(values, dtype=float)
-    flat = int(np.argmin(v) if smallest else np.argmax(v))
+    if of is None:
+        flat = int(np.argmin(v) if smallest else np.argmax(v))
+        value = v.reshape(-1)[flat]
+    else:
+        pick = np.argmin if smallest else np.argmax
+        flat, value = None, None
+        for start in range(0, len(v), ROWS):
+            block = np.asarray(of(v[start:start + ROWS]), dtype=float)
+            k = int(pick(block))
+            candidate = block.reshape(-1)[k]
+            if flat is None or np.isnan(candidate) or (candidate < value if smallest else candidate > value):
+                flat, value = start * block[0].size + k, candidate
+            if np.isnan(candidate):
+                break
     row, leg = (divmod(flat, v.shape[1]) if v.ndim == 2 else (flat, None))
-    out = {"value": float(v.reshape(-1)[flat] * unit_scale), "time_utc": _iso(time_ns[row])}
+    out = {"value": float(value * unit_scale), "time_utc": _iso(time_ns[row])}
     if leg is not None:
         out["leg"] = int(leg) + 1
     if not math.isfinite(out["value"]):
@@ -60,7 +81,6 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
 
     t, p = plan.trajectory, plan.pass_
     limits = hexapod.limits
-    stroke_margin = np.minimum(t.length_m - limits.stroke_min_m, limits.stroke_max_m - t.length_m)
     track = t.track
     first = track.start
     tracked_ns = t.time_ns[track]
@@ -135,17 +155,19 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
         "return": None if motion is None else {
             "start_utc": _iso(tracked_ns[-1]), "duration_s": motion.return_s,
             "parked_utc": _iso(int(tracked_ns[-1]) + round(motion.return_s * 1e9))},
-        "max_leg_speed_mm_s": _extreme(np.abs(t.velocity_m_s), t.time_ns, 1e3),
-        "max_leg_acceleration_mm_s2": _extreme(np.abs(t.acceleration_m_s2), t.time_ns, 1e3),
+        "max_leg_speed_mm_s": _extreme(t.velocity_m_s, t.time_ns, 1e3, of=np.abs),
+        "max_leg_acceleration_mm_s2": _extreme(t.acceleration_m_s2, t.time_ns, 1e3, of=np.abs),
         "max_envelope_worst_mm": _extreme(t.worst_m, t.time_ns, 1e3),
         "max_envelope_rss_mm": _extreme(t.rss_m, t.time_ns, 1e3),
-        "min_stroke_margin_mm": _extreme(stroke_margin, t.time_ns, 1e3, smallest=True),
+        "min_stroke_margin_mm": _extreme(t.length_m, t.time_ns, 1e3, smallest=True, of=lambda length: np.minimum(
+            length - limits.stroke_min_m, limits.stroke_max_m - length)),
         "tracked_min_sun_separation_deg": sun_min,
         "sun_margin_deg": sun_min - station.sun_exclusion_deg,
         "max_jacobian_condition": _extreme(t.condition, t.time_ns),
         "max_base_joint_angle_deg": _extreme(t.base_joint_angle_rad, t.time_ns, 180.0 / math.pi),
         "max_platform_joint_angle_deg": _extreme(t.platform_joint_angle_rad, t.time_ns, 180.0 / math.pi),
-        "min_leg_clearance_mm": _extreme(t.nearest_leg_m - limits.leg_diameter_m, t.time_ns, 1e3, smallest=True),
+        "min_leg_clearance_mm": _extreme(t.nearest_leg_m, t.time_ns, 1e3, smallest=True,
+                                          of=lambda nearest: nearest - limits.leg_diameter_m),
         "min_platform_joint_height_mm": _extreme(t.platform_joint_height_m, t.time_ns, 1e3, smallest=True),
         "max_pointing_error_mrad": _extreme(t.pointing_error_rad[track], tracked_ns, 1e3),
         # first order means nothing near a singular pose: the largest boresight error away from those samples

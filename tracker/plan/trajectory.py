@@ -44,6 +44,7 @@ from tracker.sky.pointing import pointing
 from tracker.timeutil import iso_ns, utc_ns
 
 CHUNK_SAMPLES = 20_000  # poses per job of the pool (the pose work runs on them block by block)
+FLAG_ROWS = 65536  # samples at a time of the leg flags' limit checks
 PENDING_CHUNKS = 3  # chunks whose results wait in the pool at most (their arrays are copied out as they finish)
 
 
@@ -216,6 +217,23 @@ def _pose_chunk(alpha, beta, position, hexapod, geometry_covariance=None):
             joint_flags(state, hexapod.limits))
 
 
+def release_freed_memory():
+    """Return the heap memory freed so far to the system (glibc's ``malloc_trim``; elsewhere nothing is done).
+
+    The pose work's temporaries are allocated on the pool's threads, each in its own malloc arena; once
+    freed they stay in those arenas, which the main thread never reuses: at 1 kHz ~80 MB of the peak RSS
+    (``benchmarks/bench_plan.py --rates 1000``, and MALLOC_ARENA_MAX=1 gives the same drop).
+    """
+    import ctypes
+
+    try:
+        trim = ctypes.CDLL(None).malloc_trim
+    except (AttributeError, OSError):  # not glibc
+        return
+    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
+    trim(0)
+
+
 def distinct_poses(alpha_rad, beta_rad):
     """Return ``(work, inverse)``: the samples whose pose differs from the previous sample's, and for every
     sample the row among them that holds its pose (``values[work][inverse] == values``).
@@ -344,7 +362,9 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     length, worst, rss = np.empty((total, 6)), np.empty((total, 6)), np.empty((total, 6))
     condition, error, geometry_error = np.empty(total), np.empty(total), np.empty(total)
     base_angle, platform_angle, nearest, height = (np.empty((total, 6)) for _ in range(4))
-    joint_bits = np.empty((total, 6), dtype=np.int64)
+    # the leg flags: the joints' bits, the length, speed and acceleration bits OR-ed in below (int16 holds every
+    # Violation bit: 2**11 is the highest; the values written are the same integers)
+    legs = np.empty((total, 6), dtype=np.int16)
     # The pose work of a chunk runs on a pool of two threads: numpy releases the GIL in it, so the two cores
     # share it (benchmarks/bench_plan.py).
     from concurrent.futures import ThreadPoolExecutor
@@ -354,7 +374,7 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
         if rows[-1] - rows[0] == len(rows) - 1:
             rows = slice(int(rows[0]), int(rows[-1]) + 1)
         (length[rows], worst[rows], rss[rows], condition[rows], error[rows], geometry_error[rows], joints,
-         joint_bits[rows]) = job.result()
+         legs[rows]) = job.result()
         base_angle[rows], platform_angle[rows], nearest[rows], height[rows] = joints
         if progress:
             progress(0.3 + 0.6 * part.stop / n)
@@ -373,17 +393,18 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
             side_work.pop(0)()
         for part, job in jobs:
             collect(part, job)
+    release_freed_memory()
     sun_sep = side["sun_sep"]
     if n < total:  # every sample gets the pose work of its distinct pose
         source = work[inverse]
         repeat = np.flatnonzero(source != np.arange(total))
         for values in (length, worst, rss, condition, error, geometry_error, base_angle, platform_angle, nearest,
-                       height, joint_bits):
+                       height, legs):
             values[repeat] = values[source[repeat]]
     velocity, acceleration = _derivatives(length, rate_hz)
-    legs = leg_flags(length, velocity, acceleration, limits)
-    legs |= joint_bits
-    joint_bits = None  # merged into legs
+    for start in range(0, total, FLAG_ROWS):  # a block at a time: leg_flags's (N, 6) int64 and masks are 37 MB each
+        part = slice(start, start + FLAG_ROWS)
+        legs[part] |= leg_flags(length[part], velocity[part], acceleration[part], limits).astype(np.int16)
     tilt = beta
     if hexapod.geometry.boresight_rad is not None:  # the tilt limit is the beam's: the boresight's tilt, not z's
         pointed = rotation_matrix(alpha, beta, hexapod.convention) @ hexapod.geometry.boresight()
@@ -403,7 +424,9 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
                             sun_separation_rad=sun_sep, base_joint_angle_rad=base_angle,
                             platform_joint_angle_rad=platform_angle, nearest_leg_m=nearest,
                             platform_joint_height_m=height, phase=phase, track=line.track)
-    sky = {name: np.concatenate([part[name] for part in sky_parts])[skipped:] for name in sky_parts[0]}
+    sky = {}
+    for name in list(sky_parts[0]):  # term by term, each term's chunks dropped once joined: one copy at a time
+        sky[name] = np.concatenate([part.pop(name) for part in sky_parts])[skipped:]
     del sky_parts  # the chunks' terms, now in sky (the budget keeps sky's arrays: one copy of the terms)
     sky.update(hexapod_actuator_rad=error[line.track], hexapod_geometry_rad=geometry_error[line.track])
     statuses = observation.earth.table.status(sample_mjd[[skipped, -1]])
@@ -414,6 +437,7 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     track = side["track"]
     violations = find_violations(trajectory, limits)
     events = _events(pass_, trajectory, violations, station, line, acquire)
+    release_freed_memory()  # the limit checks' and the joins' temporaries, before the summary and the writing
     if progress:
         progress(1.0)
     method = INTERPOLATION_METHOD.format(step=step) if interpolate else "Skyfield at every sample"

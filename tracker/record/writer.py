@@ -142,6 +142,9 @@ def write_plan(plan, inputs, summary, path, plain=False, extra_channels=(), extr
     one to write (e.g. on the run's timeline), ``extra_channels`` are written after the plan's, and
     ``extra_metadata`` (``{name: {key: text}}``) is added to the metadata records.
     """
+    from tracker.plan.trajectory import release_freed_memory
+
+    release_freed_memory()
     channels = plan_channels(plan, inputs.hexapod, inputs.station, inputs.plan_settings)
     channels = [retime(c) for c in channels] if retime is not None else channels
     channels = channels + list(extra_channels)
