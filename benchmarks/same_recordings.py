@@ -34,7 +34,8 @@ def compare(old, new):
         old_bytes, new_bytes = x.read(), y.read()
     what = "byte-identical" if old_bytes == new_bytes else f"bytes differ ({len(old_bytes):,} vs {len(new_bytes):,})"
     if same:
-        return True, f"{new}: same {len(a[0]):,} messages, {len(a[1])} metadata records, {len(a[2])} attachments; {what}"
+        counts = f"{len(a[0]):,} messages, {len(a[1])} metadata records, {len(a[2])} attachments"
+        return True, f"{new}: same {counts}; {what}"
     parts = [name for name, x, y in zip(("messages", "metadata", "attachments"), a, b) if x != y]
     return False, f"{new}: DIFFERENT {', '.join(parts)} from {old}; {what}"
 
