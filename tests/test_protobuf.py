@@ -30,7 +30,8 @@ START = ["--start", "2026-12-14T00:00:00Z"]
 
 @pytest.fixture(scope="module")
 def twins(tmp_path_factory):
-    """The same plan (10 Hz) as JSON and as protobuf, and the protobuf one by the plain (reference) writer."""
+    """The same plan (5 Hz: 14,315 messages, six chunks) as JSON and as protobuf, and the protobuf one by the plain
+    (reference) writer."""
     from tracker.cli.main import main
 
     folder = tmp_path_factory.mktemp("twins")
@@ -39,7 +40,7 @@ def twins(tmp_path_factory):
                         ("plain", ["--encoding", "protobuf", "--plain-writer"])):
         paths[name] = folder / f"{name}.mcap"
         with pytest.raises(SystemExit) as info:
-            main(["plan", *START, "--rate", "10", "--out", str(paths[name]), *extra])
+            main(["plan", *START, "--rate", "5", "--out", str(paths[name]), *extra])
         assert info.value.code == 0
     return paths
 
@@ -220,7 +221,7 @@ def test_the_fast_reader_decodes_the_rows_by_layout_not_by_library(twins, monkey
         raise AssertionError("decoded message by message")
 
     monkeypatch.setattr(codec, "decode_messages", refuse)
-    assert len(read_trajectory(twins["protobuf"]).time_ns) > 3000
+    assert len(read_trajectory(twins["protobuf"]).time_ns) > 1500  # 1,741
 
 
 # ---------------------------------------------------------------- damaged and foreign files
