@@ -26,7 +26,7 @@ def recording(request, tmp_path_factory):
 
     path = tmp_path_factory.mktemp("export") / f"{request.param}.mcap"
     with pytest.raises(SystemExit) as info:
-        main(["plan", "--config", "paper", "--start", "2026-12-14T00:00:00Z", "--rate", "20", "--orientation",
+        main(["plan", "--config", "paper", "--start", "2026-12-14T00:00:00Z", "--rate", "10", "--orientation",
               request.param, "--out", str(path)])
     assert info.value.code == 0
     return path

@@ -31,7 +31,7 @@ def recording(tmp_path_factory):
     from tracker.cli.main import main
 
     with pytest.raises(SystemExit) as info:
-        main(["plan", "--config", "paper", *START, "--rate", "20", "--out", str(path)])
+        main(["plan", "--config", "paper", *START, "--rate", "10", "--out", str(path)])
     assert info.value.code == 0
     return path
 
@@ -385,7 +385,7 @@ def _same(a, b):
 def test_fast_and_plain_reading_give_the_same_arrays(recording):
     fast, plain = read_trajectory(recording), read_trajectory(recording, fast=False)
     _same(fast, plain)
-    assert len(fast.time_ns) > 1000 and np.all(np.diff(fast.time_ns) == 50_000_000)
+    assert len(fast.time_ns) > 1000 and np.all(np.diff(fast.time_ns) == 100_000_000)  # 10 Hz
 
 
 def _rewrite(recording, path, payload):
