@@ -24,13 +24,17 @@ def rng():
 #: them at once and the others work through the rest of the suite beside it
 WAITING_FILES = ("test_loop_e2e.py",)
 
-#: the longest files of the rest, longest first (their wall time in a full suite, two workers, load 5: 60-90 s
-#: down to 20 s, ``--durations=0`` summed by file): started early, so that no long file is left to run alone at the end
-#: (the longest first is within 4/3 of the best schedule). A file not named keeps its place after these.
-LONG_FILES = ("test_cli_tolerances.py", "test_track.py", "test_plan.py", "test_recording.py", "test_oem_cli.py",
-              "test_first_run.py", "test_design.py", "test_calibrate_sightings.py", "test_protobuf.py",
-              "test_campaign_engines.py", "test_export.py", "test_campaign.py", "test_reading.py", "test_recheck.py",
-              "test_cli.py", "test_tolerances.py", "test_text.py", "test_live_stream.py")
+#: the longest files of the rest, longest first (their wall time in a full suite, two workers, load 6-9: 90 s down
+#: to 12 s, ``--durations=0`` summed by file, then the files this round made cheaper moved down): started early, so
+#: that no long file is left to run alone at the end (the longest first is within 4/3 of the best schedule). A file
+#: not named keeps its place after these.
+LONG_FILES = ("test_track.py", "test_design.py", "test_oem_cli.py", "test_plan.py", "test_protobuf.py",
+              "test_recording.py", "test_campaign_engines.py", "test_signals.py", "test_calibrate_sightings.py",
+              "test_pass_events.py", "test_calibrate_poses.py", "test_earth.py", "test_live_stream.py",
+              "test_export.py", "test_first_run.py", "test_campaign.py", "test_reading.py", "test_calibrated_plan.py",
+              "test_stars.py", "test_oem.py", "test_cli_tolerances.py", "test_live_bounds.py", "test_recheck.py",
+              "test_fuzz.py", "test_cli.py", "test_camera_cli.py", "test_live_view_bounds.py", "test_orbit.py",
+              "test_passes.py")
 _RANK = {name: rank for rank, name in enumerate(WAITING_FILES + LONG_FILES)}
 
 

@@ -252,8 +252,8 @@ def test_deterministic_bytes(tmp_path, capsys):
 
 def test_fast_and_plain_writers_record_the_same_messages(tmp_path, capsys):
     fast, plain = tmp_path / "fast.mcap", tmp_path / "plain.mcap"
-    run(capsys, "plan", *START, "--rate", "5", "--out", str(fast))
-    run(capsys, "plan", *START, "--rate", "5", "--out", str(plain), "--plain-writer")
+    run(capsys, "plan", *START, "--rate", "2", "--out", str(fast))  # 2 Hz: every channel, ~9,000 messages
+    run(capsys, "plan", *START, "--rate", "2", "--out", str(plain), "--plain-writer")
     _, m1, meta1, att1 = read_all(fast)
     _, m2, meta2, att2 = read_all(plain)
     key = lambda m: (m[2].log_time, m[0])  # noqa: E731
@@ -266,8 +266,9 @@ def test_fast_and_plain_writers_record_the_same_messages(tmp_path, capsys):
 
 def test_interpolated_plan_matches_skyfield_at_every_sample(tmp_path, capsys):
     fast, exact = tmp_path / "fast.mcap", tmp_path / "exact.mcap"
-    run(capsys, "plan", *START, "--rate", "5", "--out", str(fast))
-    run(capsys, "plan", *START, "--rate", "5", "--out", str(exact), "--no-interpolation")
+    # 2 Hz: every other sample is midway between the 1 s Skyfield knots, where the interpolation error is largest
+    run(capsys, "plan", *START, "--rate", "2", "--out", str(fast))
+    run(capsys, "plan", *START, "--rate", "2", "--out", str(exact), "--no-interpolation")
     a, b = tracker.read_trajectory(fast), tracker.read_trajectory(exact)
     assert np.array_equal(a.time_ns, b.time_ns)
     assert np.max(np.abs(a.alpha_rad - b.alpha_rad)) < 1e-6 and np.max(np.abs(a.beta_rad - b.beta_rad)) < 1e-6
