@@ -20,7 +20,6 @@ import math
 import numpy as np
 
 from tracker.hexapod.attitude import Convention
-from tracker.hexapod.boresight import worst_pointing_error_rad
 from tracker.hexapod.envelopes import envelopes_m, paper_leg_error_m
 from tracker.hexapod.kinematics import condition_number
 from tracker.hexapod.platform import Hexapod
@@ -165,30 +164,45 @@ class PointingAnalysis:
     pointing_map_with_geometry_rad: np.ndarray
 
 
-def pointing_analysis(position_m, geometry, budget, domain, convention, actuator_tolerance_m):
-    """Return the :class:`PointingAnalysis` for one actuator tolerance (metres)."""
+def pointing_analyses(position_m, geometry, budget, domain, convention, actuator_tolerances_m):
+    """Return one :class:`PointingAnalysis` per actuator tolerance (metres), a tuple.
+
+    The generators of every pose are built once, for a unit actuator tolerance, and scaled per tolerance:
+    the same numbers as :func:`~tracker.hexapod.boresight.worst_pointing_error_rad` at each tolerance (its
+    actuator generators are the boresight rows times the tolerance, and times 1.0 is exact).
+    """
+    from tracker.hexapod.boresight import max_norm_over_box, pointing_generators
+
     alpha, beta = domain.grid()
     a, b = alpha.ravel(), beta.ravel()
-    alone, _ = worst_pointing_error_rad(position_m, a, b, convention, geometry, actuator_tolerance_m)
+    alone = np.empty((len(actuator_tolerances_m), len(a)))
+    total = np.empty_like(alone)
     # with the 14 geometry errors the zonotope temporaries are (N, 20, 20): work in blocks
-    total = np.concatenate([
-        worst_pointing_error_rad(position_m, a[k:k + 4096], b[k:k + 4096], convention, geometry,
-                                 actuator_tolerance_m, budget)[0] for k in range(0, len(a), 4096)])
-    i, j = int(np.argmax(alone)), int(np.argmax(total))
-    return PointingAnalysis(
-        actuator_tolerance_m=actuator_tolerance_m,
-        budget_rad=budget.orientation_rad,
-        fraction_within_budget=float(np.mean(alone <= budget.orientation_rad)),
-        fraction_within_budget_with_geometry=float(np.mean(total <= budget.orientation_rad)),
-        worst_pointing_rad=float(alone[i]),
-        worst_alpha_rad=float(a[i]),
-        worst_beta_rad=float(b[i]),
-        worst_pointing_with_geometry_rad=float(total[j]),
-        worst_with_geometry_alpha_rad=float(a[j]),
-        worst_with_geometry_beta_rad=float(b[j]),
-        pointing_map_rad=alone.reshape(alpha.shape),
-        pointing_map_with_geometry_rad=total.reshape(alpha.shape),
-    )
+    for k in range(0, len(a), 4096):
+        unit, _ = pointing_generators(position_m, a[k:k + 4096], b[k:k + 4096], convention, geometry, 1.0, budget)
+        for i, tolerance in enumerate(actuator_tolerances_m):
+            generators = unit.copy()
+            generators[:, :, :6] *= tolerance
+            alone[i, k:k + 4096] = max_norm_over_box(np.ascontiguousarray(generators[:, :, :6]))
+            total[i, k:k + 4096] = max_norm_over_box(generators)
+    out = []
+    for tolerance, alone_rad, total_rad in zip(actuator_tolerances_m, alone, total):
+        i, j = int(np.argmax(alone_rad)), int(np.argmax(total_rad))
+        out.append(PointingAnalysis(
+            actuator_tolerance_m=tolerance,
+            budget_rad=budget.orientation_rad,
+            fraction_within_budget=float(np.mean(alone_rad <= budget.orientation_rad)),
+            fraction_within_budget_with_geometry=float(np.mean(total_rad <= budget.orientation_rad)),
+            worst_pointing_rad=float(alone_rad[i]),
+            worst_alpha_rad=float(a[i]),
+            worst_beta_rad=float(b[i]),
+            worst_pointing_with_geometry_rad=float(total_rad[j]),
+            worst_with_geometry_alpha_rad=float(a[j]),
+            worst_with_geometry_beta_rad=float(b[j]),
+            pointing_map_rad=alone_rad.reshape(alpha.shape),
+            pointing_map_with_geometry_rad=total_rad.reshape(alpha.shape),
+        ))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -373,8 +387,7 @@ def analyse(geometry, budget, domain, convention, position_m, actuator_tolerance
         paper_min=paper_minima(position, geometry, budget, domain),
         worst_max=worst,
         rss_max=rss,
-        pointing=tuple(pointing_analysis(position, geometry, budget, domain, convention, t)
-                       for t in actuator_tolerances_m),
+        pointing=pointing_analyses(position, geometry, budget, domain, convention, actuator_tolerances_m),
         conditioning=conditioning(position, geometry, domain, convention, condition_max),
         paper_map_m=paper_map,
         search=None if ranges is None else search(geometry, budget, domain, ranges, convention),
