@@ -70,12 +70,13 @@ def test_every_command_takes_json(capsys, strict_run, tmp_path):
         ["tle", "synth", "--altitude-km", "350", "--inclination-deg", "51.6", "--epoch", "2026-12-14T00:00:00Z",
          "--json"],
     ]
+    documents = []
     for args in commands:
         code, out, _ = run(capsys, *args)
         assert code == 0, args
-        assert isinstance(json.loads(out), dict), args
-    code, out, _ = run(capsys, "export", str(recording), "--csv", str(tmp_path / "b.csv"), "--json")
-    assert json.loads(out)["csv"]["rows"] > 0
+        documents.append(json.loads(out))
+        assert isinstance(documents[-1], dict), args
+    assert documents[3]["csv"]["rows"] > 0  # the export's (it was run a second time for this)
 
 
 def test_sun_separations_have_distinct_names(capsys, tmp_path):
