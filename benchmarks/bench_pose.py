@@ -74,8 +74,8 @@ def main():
     jac = rng.normal(size=(m, 6, 6))
     columns = tuple(np.ascontiguousarray(jac[:, :, k].T) for k in range(6))
     for name, fast, slow in (
-            ("extreme eigenvalues of random Gram matrices (Jacobi vs eigvalsh)", lambda: symmetric_extremes(entries),
-             lambda: np.linalg.eigvalsh(sym)),
+            ("extreme eigenvalues of random Gram matrices (tridiagonal + Laguerre vs eigvalsh)",
+             lambda: symmetric_extremes(entries), lambda: np.linalg.eigvalsh(sym)),
             ("zonotope, 8 generators (sorting network vs every box vertex)",
              lambda: zonotope_max_norm_soa(g[:, 0].T, g[:, 1].T), lambda: max_norm_over_box(g)),
             ("boresight rows (projections vs inv)", lambda: omega_rows(columns), lambda: np.linalg.inv(jac))):

@@ -207,7 +207,8 @@ def symmetric_extremes(entries, size=6):
     multiple extreme eigenvalue: a symmetric platform at a symmetric pose) or is not confirmed (a cluster
     tighter than rounding lets Laguerre see) are given by LAPACK's ``eigvalsh``. Either way
     the eigenvalues are those of ``A + E``, ``|E| = O(eps |A|)``, as LAPACK's ``syevd`` gives them (the
-    Jacobi sweeps this replaced did the same in 2.4x the time: ``benchmarks/bench_pose.py``). NaN entries
+    cyclic Jacobi sweeps this replaced did the same in 2.2x the time: 2.37 against 1.08 us a pose of random
+    Gram matrices in ``benchmarks/bench_pose.py``, 1.9-2.6 against 0.9 on a plan's). NaN entries
     give NaN.
     """
     d, e2 = tridiagonal(entries, size)
