@@ -53,8 +53,9 @@ def _pose_chunk(alpha, beta, params, hexapod, with_geometry):
     components over the poses by the kernels of :mod:`tracker.hexapod.posework` (the plan's: the condition
     number by a tridiagonal form and Laguerre's iteration, the boresight rows by orthogonal projections, the
     zonotopes by a sorting network with each leg's parallel generators merged, Ericson's segment distances),
-    each joint an array over the poses since every pose has its own design. The proof (:func:`tracker.hexapod.design.assess`) takes the
-    library's other route (LAPACK, :func:`~tracker.hexapod.boresight.max_norm_over_box`, ``joint_state``).
+    each joint an array over the poses since every pose has its own design. The proof
+    (:func:`tracker.hexapod.design.assess`) takes the library's other route (LAPACK,
+    :func:`~tracker.hexapod.boresight.max_norm_over_box`, ``joint_state``).
     """
     limits = hexapod.limits
     n = len(alpha)
