@@ -122,6 +122,7 @@ def choose(args, output):
 
 def make_plan(chosen, progress, interpolate=True):
     """Return ``(plan, summary, inputs)``: the plan of a :class:`Chosen` pass, its summary and recording inputs."""
+    from tracker.plan.heap import release_freed_memory
     from tracker.plan.summary import summarize
     from tracker.plan.trajectory import plan_pass
     from tracker.record.writer import RecordingInputs
@@ -131,6 +132,7 @@ def make_plan(chosen, progress, interpolate=True):
     plan = plan_pass(observation, chosen.pass_, hexapod, config.pointing, config.plan, interpolate=interpolate,
                      progress=progress, orbit_model=chosen.orbit_model, orbit_source=chosen.orbit_source,
                      acquisition=config.acquisition)
+    release_freed_memory()  # plan_pass's own arrays, freed as it returned
     summary = summarize(plan, hexapod, config.station, chosen.element_set, chosen.pass_notes, earth=observation.earth)
     inputs = RecordingInputs(hexapod=hexapod, station=config.station, plan_settings=config.plan,
                              pointing_settings=config.pointing, element_set=chosen.element_set,
@@ -142,8 +144,10 @@ def make_plan(chosen, progress, interpolate=True):
 def run(args, out):
     from tracker.cli.render import dumps, plan_text
     from tracker.cli.render_acquisition import with_acquisition
+    from tracker.plan.heap import one_arena
     from tracker.record.writer import write_plan
 
+    one_arena()  # the pose pool's and the writer's threads allocate where the plan's trims reach (plan/heap.py)
     chosen = choose(args, args.out)
     if not args.overwrite:
         keep_other_recordings(args.out, chosen.pass_)

@@ -77,6 +77,7 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
     ``earth``: the :class:`~tracker.sky.earth.EarthOrientation` used, for ``earth_orientation``.
     """
     from tracker.plan.budget import summarize_budget
+    from tracker.plan.heap import release_freed_memory
     from tracker.plan.verdicts import acquisition_summary
 
     t, p = plan.trajectory, plan.pass_
@@ -116,6 +117,7 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
         warnings.append(eop["note"])
     budget = (summarize_budget(plan.budget, tracked_ns, t.condition[track], limits.condition_max)
               if plan.budget is not None else None)
+    release_freed_memory()  # its temporaries (~25 MB at 1 kHz), before the next ones
     if budget is not None and not budget["fits"]:
         warnings.append(f"pointing budget: {budget['verdict']}")
     if motion is not None and not motion.moves_within_limits:
@@ -126,6 +128,7 @@ def summarize(plan, hexapod, station, element_set, notes=(), earth=None):
                         f"{motion.track_skipped / plan.rate_hz:.2f} s after the window opens "
                         "(plan.approach_before_rise = true lets it start earlier)")
     acquisition = acquisition_summary(plan, hexapod.actuator_tolerance_m)
+    release_freed_memory()
     if acquisition is not None and acquisition["settings"]["enabled"] and plan.acquisition.reason:
         warnings.append(f"acquisition.enabled asks for a scan, and none is laid: {plan.acquisition.reason}")
     sun_min = float(np.degrees(t.sun_separation_rad[track].min()))

@@ -25,7 +25,6 @@ from tracker.hexapod.attitude import (
     angles_for_boresight,
     angles_from_direction,
     rotation_matrix,
-    yaw_rad,
 )
 from tracker.hexapod.limits import Violation, joint_flags, leg_flags, pose_flags, within_limits
 from tracker.hexapod.posework import pose_work
@@ -35,6 +34,7 @@ from tracker.plan.budget import (
     concatenate,
     sky_terms,
 )
+from tracker.plan.heap import release_freed_memory
 from tracker.plan.motion import PHASES, Phase, timeline
 from tracker.plan.passtrack import PassTrack, boresight_sun_separation, pass_track
 from tracker.plan.violations import find_violations
@@ -217,23 +217,6 @@ def _pose_chunk(alpha, beta, position, hexapod, geometry_covariance=None):
             joint_flags(state, hexapod.limits))
 
 
-def release_freed_memory():
-    """Return the heap memory freed so far to the system (glibc's ``malloc_trim``; elsewhere nothing is done).
-
-    The pose work's temporaries are allocated on the pool's threads, each in its own malloc arena; once
-    freed they stay in those arenas, which the main thread never reuses: at 1 kHz ~80 MB of the peak RSS
-    (``benchmarks/bench_plan.py --rates 1000``, and MALLOC_ARENA_MAX=1 gives the same drop).
-    """
-    import ctypes
-
-    try:
-        trim = ctypes.CDLL(None).malloc_trim
-    except (AttributeError, OSError):  # not glibc
-        return
-    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
-    trim(0)
-
-
 def distinct_poses(alpha_rad, beta_rad):
     """Return ``(work, inverse)``: the samples whose pose differs from the previous sample's, and for every
     sample the row among them that holds its pose (``values[work][inverse] == values``).
@@ -398,9 +381,15 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     if n < total:  # every sample gets the pose work of its distinct pose
         source = work[inverse]
         repeat = np.flatnonzero(source != np.arange(total))
+        source = source[repeat]
         for values in (length, worst, rss, condition, error, geometry_error, base_angle, platform_angle, nearest,
                        height, legs):
-            values[repeat] = values[source[repeat]]
+            values[repeat] = values[source]
+        source = repeat = None
+    # the pose work's indexes and the tracked window's angles are done with (at 1 kHz ~50 MB of the peak)
+    work = inverse = work_alpha = work_beta = alpha_t = beta_t = sun_t = track_index = None
+    sample_mjd = sample_mjd[[skipped, -1]]
+    release_freed_memory()  # and the copies' temporaries: before the derivatives' 73 MB at 1 kHz
     velocity, acceleration = _derivatives(length, rate_hz)
     for start in range(0, total, FLAG_ROWS):  # a block at a time: leg_flags's (N, 6) int64 and masks are 37 MB each
         part = slice(start, start + FLAG_ROWS)
@@ -416,9 +405,11 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     # sample with its velocity, inwards, so it tilts a little beyond beta_max just before; the mechanical
     # limits (stroke, joints, collisions, conditioning) hold everywhere.
     poses = np.where(phase == PHASES.index(Phase.TRACK), poses,
-                     poses & ~int(Violation.POINTING | Violation.TILT))
+                     poses & ~int(Violation.POINTING | Violation.TILT)).astype(np.int16)  # every bit fits, as legs'
+    # yaw_rad's values with no copy: alpha itself (paper), or np.zeros, whose pages are mapped only when written
+    yaw = alpha if Convention(hexapod.convention) is Convention.PAPER else np.zeros(total)
     trajectory = Trajectory(time_ns=time_all, offset_s=offsets_all, alpha_rad=alpha, beta_rad=beta,
-                            yaw_rad=yaw_rad(alpha, hexapod.convention), position_m=position, length_m=length,
+                            yaw_rad=yaw, position_m=position, length_m=length,
                             velocity_m_s=velocity, acceleration_m_s2=acceleration, worst_m=worst, rss_m=rss,
                             condition=condition, pointing_error_rad=error, leg_flags=legs, pose_flags=poses,
                             sun_separation_rad=sun_sep, base_joint_angle_rad=base_angle,
@@ -427,9 +418,12 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     sky = {}
     for name in list(sky_parts[0]):  # term by term, each term's chunks dropped once joined: one copy at a time
         sky[name] = np.concatenate([part.pop(name) for part in sky_parts])[skipped:]
+        release_freed_memory()  # the chunks (~160 kB each) leave holes in the heap that the joined arrays don't fit
     del sky_parts  # the chunks' terms, now in sky (the budget keeps sky's arrays: one copy of the terms)
-    sky.update(hexapod_actuator_rad=error[line.track], hexapod_geometry_rad=geometry_error[line.track])
-    statuses = observation.earth.table.status(sample_mjd[[skipped, -1]])
+    # the geometry term is the tracked window's only: a copy of it, not a view that keeps every sample's
+    sky.update(hexapod_actuator_rad=error[line.track], hexapod_geometry_rad=geometry_error[line.track].copy())
+    geometry_error = None
+    statuses = observation.earth.table.status(sample_mjd)  # at the tracked window's first and last samples
     status = max(statuses, key=lambda st: [Status.MEASURED, Status.PREDICTED, Status.UNKNOWN,
                                            Status.EXTRAPOLATED].index(st))
     source = orbit_source or f"the element set of {pass_.satellite} with the default orbit-uncertainty model"

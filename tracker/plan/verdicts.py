@@ -102,7 +102,10 @@ def tracking_verdict(budget, time_ns, settings, actuator_tolerance_m):
     """Return the tracking verdict (module docstring) as a JSON-able dict: the terms' largest values (urad), the
     worst total, whether it holds, what it tolerates or would need, and the verdict in words."""
     terms = tracking_terms(budget, settings)
-    total = np.sum(np.stack(list(terms.values())), axis=0)
+    values = list(terms.values())
+    total = values[0] + values[1]  # term by term: np.sum(np.stack(terms), axis=0)'s doubles, with no (4, N) stack
+    for more in values[2:]:
+        total += more
     b = budget.budget_rad
     worst = int(np.argmax(total))
     holds = bool(np.all(total <= b))

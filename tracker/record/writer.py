@@ -18,6 +18,9 @@ from tracker.record.channels import plan_channels
 from tracker.text import escape, metadata_text
 
 BLOCK_SAMPLES = 3000  # trajectory samples per block (one chunk each, ~3.5 MB before compression)
+# The heap memory the blocks' temporaries leave free is given back every TRIM_BLOCKS blocks: at 1 kHz the writing
+# otherwise holds ~20 MB more (benchmarks/bench_plan.py --rates 1000); every block costs ~2 s of page faults.
+TRIM_BLOCKS = 8
 # zstd level of the fast path by encoding. On the fixed-layout JSON rows level 1 is both smaller and faster
 # than 2 (the bench pass at 100 Hz: 18.5 vs 20.4 MB of chunks, 0.33 vs 0.55 s CPU; the shipped pass 2.43 vs
 # 2.76 MB); on protobuf rows level 1 is 17 % larger (35.7 vs 30.4 MB), so protobuf keeps 2.
@@ -48,7 +51,11 @@ def _block_ranges(channels, block_ns):
 
 def _write_messages(writer, channels, ids, block_ns, plain):
     """Encode and write all messages, block by block (one chunk per block on the fast path)."""
-    for start, stop in _block_ranges(channels, block_ns):
+    from tracker.plan.heap import release_freed_memory
+
+    for block, (start, stop) in enumerate(_block_ranges(channels, block_ns)):
+        if block % TRIM_BLOCKS == TRIM_BLOCKS - 1:
+            release_freed_memory()
         groups = []
         for k, channel in enumerate(channels):
             lo, hi = (int(v) for v in np.searchsorted(channel.times, [start, stop]))
@@ -142,7 +149,7 @@ def write_plan(plan, inputs, summary, path, plain=False, extra_channels=(), extr
     one to write (e.g. on the run's timeline), ``extra_channels`` are written after the plan's, and
     ``extra_metadata`` (``{name: {key: text}}``) is added to the metadata records.
     """
-    from tracker.plan.trajectory import release_freed_memory
+    from tracker.plan.heap import release_freed_memory
 
     release_freed_memory()
     channels = plan_channels(plan, inputs.hexapod, inputs.station, inputs.plan_settings)
