@@ -20,23 +20,21 @@ import math
 import numpy as np
 
 from tracker.exceptions import PassError
-from tracker.hexapod.attitude import (
-    Convention,
-    angles_for_boresight,
-    angles_from_direction,
-    rotation_matrix,
-)
+from tracker.hexapod.attitude import Convention, rotation_matrix
 from tracker.hexapod.limits import Violation, joint_flags, leg_flags, pose_flags, within_limits
 from tracker.hexapod.posework import pose_work
 from tracker.plan.budget import (
     calibrated_covariance,
     calibrated_geometry_error_rad,
     concatenate,
-    sky_terms,
 )
 from tracker.plan.heap import release_freed_memory
 from tracker.plan.motion import PHASES, Phase, timeline
 from tracker.plan.passtrack import PassTrack, boresight_sun_separation, pass_track
+from tracker.plan.skywindow import (
+    platform_angles,  # noqa: F401 (its home was here: campaign.judge imports it)
+    tracked_sky,
+)
 from tracker.plan.violations import find_violations
 from tracker.settings import check, setting
 from tracker.sky.orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_line_of_sight, sample_line_of_sight
@@ -234,19 +232,6 @@ def distinct_poses(alpha_rad, beta_rad):
     return np.flatnonzero(new), np.cumsum(new) - 1
 
 
-def platform_angles(pointing_, station, reference_alpha_rad=None, hexapod=None):
-    """Return ``(alpha_rad, beta_rad)`` of the commanded boresight in the hexapod base frame (eq. 19, ERRATA 5).
-
-    With a ``hexapod`` whose boresight is turned from the platform's z axis (``[platform] boresight_deg``, as a
-    calibration finds it), the angles that put that boresight on the commanded direction
-    (:func:`~tracker.hexapod.attitude.angles_for_boresight`).
-    """
-    base = pointing_.commanded_enu @ station.base_from_enu().T
-    if hexapod is not None and hexapod.geometry.boresight_rad is not None:
-        return angles_for_boresight(base, hexapod.geometry.boresight(), hexapod.convention, reference_alpha_rad)
-    return angles_from_direction(base, reference_alpha_rad=reference_alpha_rad)
-
-
 def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rate_hz=None, interpolate=True,
               progress=None, orbit_model=None, orbit_source=None, acquisition=None):
     """Return the :class:`Plan` of a pass: the trajectory from rise to set (park, approach, the tracked window,
@@ -281,27 +266,14 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     # one coarse Skyfield run covers the pass and its commanded window
     coarse = (sample_line_of_sight(observation, origin, coarse_knots(np.concatenate([offsets, track_offsets]), step))
               if interpolate else None)
-    n_track = len(offsets)
-    alpha_t, beta_t, sun_t = np.empty(n_track), np.empty(n_track), np.empty(n_track)
     orbit_model = DEFAULT_MODEL if orbit_model is None else orbit_model
     element_set = observation.target.element_set
     epoch_offset_days = (origin - element_set.epoch_utc).total_seconds() / 86400.0
     sample_mjd = mjd_of(origin) + offsets / 86400.0
-    sky_parts = []
-    reference = None
     # the tracked window: line of sight, pointing, the platform angles of the commanded direction
-    for start in range(0, n_track, CHUNK_SAMPLES):
-        part = slice(start, min(start + CHUNK_SAMPLES, n_track))
-        g = (interpolate_line_of_sight(coarse, offsets[part]) if interpolate
-             else sample_line_of_sight(observation, origin, offsets[part]))
-        p = pointing(g, station, pointing_settings)
-        alpha_t[part], beta_t[part] = platform_angles(p, station, reference, hexapod)
-        sun_t[part] = p.sun_separation_rad
-        sky_parts.append(sky_terms(g, p, station, pointing_settings, orbit_model, epoch_offset_days,
-                                   observation.earth, sample_mjd[part]))
-        reference = alpha_t[part.stop - 1]
-        if progress:
-            progress(0.3 * part.stop / n_track)
+    alpha_t, beta_t, sun_t, sky_parts = tracked_sky(observation, origin, coarse, offsets, sample_mjd, hexapod,
+                                                    pointing_settings, orbit_model, epoch_offset_days, CHUNK_SAMPLES,
+                                                    progress)
     # park, the approach into the window, the return: the whole programme on the same sample grid
     track_index = np.rint(offsets * rate_hz).astype(np.int64)
     rise_index = math.ceil((pass_.rise_utc - origin).total_seconds() * rate_hz - 1e-9)
