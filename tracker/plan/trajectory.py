@@ -20,23 +20,21 @@ import math
 import numpy as np
 
 from tracker.exceptions import PassError
-from tracker.hexapod.attitude import (
-    Convention,
-    angles_for_boresight,
-    angles_from_direction,
-    rotation_matrix,
-    yaw_rad,
-)
+from tracker.hexapod.attitude import Convention, rotation_matrix
 from tracker.hexapod.limits import Violation, joint_flags, leg_flags, pose_flags, within_limits
 from tracker.hexapod.posework import pose_work
 from tracker.plan.budget import (
     calibrated_covariance,
     calibrated_geometry_error_rad,
     concatenate,
-    sky_terms,
 )
+from tracker.plan.heap import release_freed_memory
 from tracker.plan.motion import PHASES, Phase, timeline
 from tracker.plan.passtrack import PassTrack, boresight_sun_separation, pass_track
+from tracker.plan.skywindow import (
+    platform_angles,  # noqa: F401 (its home was here: campaign.judge imports it)
+    tracked_sky,
+)
 from tracker.plan.violations import find_violations
 from tracker.settings import check, setting
 from tracker.sky.orbit import INTERPOLATION_METHOD, coarse_knots, interpolate_line_of_sight, sample_line_of_sight
@@ -217,23 +215,6 @@ def _pose_chunk(alpha, beta, position, hexapod, geometry_covariance=None):
             joint_flags(state, hexapod.limits))
 
 
-def release_freed_memory():
-    """Return the heap memory freed so far to the system (glibc's ``malloc_trim``; elsewhere nothing is done).
-
-    The pose work's temporaries are allocated on the pool's threads, each in its own malloc arena; once
-    freed they stay in those arenas, which the main thread never reuses: at 1 kHz ~80 MB of the peak RSS
-    (``benchmarks/bench_plan.py --rates 1000``, and MALLOC_ARENA_MAX=1 gives the same drop).
-    """
-    import ctypes
-
-    try:
-        trim = ctypes.CDLL(None).malloc_trim
-    except (AttributeError, OSError):  # not glibc
-        return
-    trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
-    trim(0)
-
-
 def distinct_poses(alpha_rad, beta_rad):
     """Return ``(work, inverse)``: the samples whose pose differs from the previous sample's, and for every
     sample the row among them that holds its pose (``values[work][inverse] == values``).
@@ -249,19 +230,6 @@ def distinct_poses(alpha_rad, beta_rad):
     new = np.ones(len(alpha), dtype=bool)
     new[1:] = (alpha[1:] != alpha[:-1]) | (beta[1:] != beta[:-1])
     return np.flatnonzero(new), np.cumsum(new) - 1
-
-
-def platform_angles(pointing_, station, reference_alpha_rad=None, hexapod=None):
-    """Return ``(alpha_rad, beta_rad)`` of the commanded boresight in the hexapod base frame (eq. 19, ERRATA 5).
-
-    With a ``hexapod`` whose boresight is turned from the platform's z axis (``[platform] boresight_deg``, as a
-    calibration finds it), the angles that put that boresight on the commanded direction
-    (:func:`~tracker.hexapod.attitude.angles_for_boresight`).
-    """
-    base = pointing_.commanded_enu @ station.base_from_enu().T
-    if hexapod is not None and hexapod.geometry.boresight_rad is not None:
-        return angles_for_boresight(base, hexapod.geometry.boresight(), hexapod.convention, reference_alpha_rad)
-    return angles_from_direction(base, reference_alpha_rad=reference_alpha_rad)
 
 
 def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rate_hz=None, interpolate=True,
@@ -298,27 +266,14 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     # one coarse Skyfield run covers the pass and its commanded window
     coarse = (sample_line_of_sight(observation, origin, coarse_knots(np.concatenate([offsets, track_offsets]), step))
               if interpolate else None)
-    n_track = len(offsets)
-    alpha_t, beta_t, sun_t = np.empty(n_track), np.empty(n_track), np.empty(n_track)
     orbit_model = DEFAULT_MODEL if orbit_model is None else orbit_model
     element_set = observation.target.element_set
     epoch_offset_days = (origin - element_set.epoch_utc).total_seconds() / 86400.0
     sample_mjd = mjd_of(origin) + offsets / 86400.0
-    sky_parts = []
-    reference = None
     # the tracked window: line of sight, pointing, the platform angles of the commanded direction
-    for start in range(0, n_track, CHUNK_SAMPLES):
-        part = slice(start, min(start + CHUNK_SAMPLES, n_track))
-        g = (interpolate_line_of_sight(coarse, offsets[part]) if interpolate
-             else sample_line_of_sight(observation, origin, offsets[part]))
-        p = pointing(g, station, pointing_settings)
-        alpha_t[part], beta_t[part] = platform_angles(p, station, reference, hexapod)
-        sun_t[part] = p.sun_separation_rad
-        sky_parts.append(sky_terms(g, p, station, pointing_settings, orbit_model, epoch_offset_days,
-                                   observation.earth, sample_mjd[part]))
-        reference = alpha_t[part.stop - 1]
-        if progress:
-            progress(0.3 * part.stop / n_track)
+    alpha_t, beta_t, sun_t, sky_parts = tracked_sky(observation, origin, coarse, offsets, sample_mjd, hexapod,
+                                                    pointing_settings, orbit_model, epoch_offset_days, CHUNK_SAMPLES,
+                                                    progress)
     # park, the approach into the window, the return: the whole programme on the same sample grid
     track_index = np.rint(offsets * rate_hz).astype(np.int64)
     rise_index = math.ceil((pass_.rise_utc - origin).total_seconds() * rate_hz - 1e-9)
@@ -398,9 +353,15 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     if n < total:  # every sample gets the pose work of its distinct pose
         source = work[inverse]
         repeat = np.flatnonzero(source != np.arange(total))
+        source = source[repeat]
         for values in (length, worst, rss, condition, error, geometry_error, base_angle, platform_angle, nearest,
                        height, legs):
-            values[repeat] = values[source[repeat]]
+            values[repeat] = values[source]
+        source = repeat = None
+    # the pose work's indexes and the tracked window's angles are done with (at 1 kHz ~50 MB of the peak)
+    work = inverse = work_alpha = work_beta = alpha_t = beta_t = sun_t = track_index = None
+    sample_mjd = sample_mjd[[skipped, -1]]
+    release_freed_memory()  # and the copies' temporaries: before the derivatives' 73 MB at 1 kHz
     velocity, acceleration = _derivatives(length, rate_hz)
     for start in range(0, total, FLAG_ROWS):  # a block at a time: leg_flags's (N, 6) int64 and masks are 37 MB each
         part = slice(start, start + FLAG_ROWS)
@@ -416,9 +377,11 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     # sample with its velocity, inwards, so it tilts a little beyond beta_max just before; the mechanical
     # limits (stroke, joints, collisions, conditioning) hold everywhere.
     poses = np.where(phase == PHASES.index(Phase.TRACK), poses,
-                     poses & ~int(Violation.POINTING | Violation.TILT))
+                     poses & ~int(Violation.POINTING | Violation.TILT)).astype(np.int16)  # every bit fits, as legs'
+    # yaw_rad's values with no copy: alpha itself (paper), or np.zeros, whose pages are mapped only when written
+    yaw = alpha if Convention(hexapod.convention) is Convention.PAPER else np.zeros(total)
     trajectory = Trajectory(time_ns=time_all, offset_s=offsets_all, alpha_rad=alpha, beta_rad=beta,
-                            yaw_rad=yaw_rad(alpha, hexapod.convention), position_m=position, length_m=length,
+                            yaw_rad=yaw, position_m=position, length_m=length,
                             velocity_m_s=velocity, acceleration_m_s2=acceleration, worst_m=worst, rss_m=rss,
                             condition=condition, pointing_error_rad=error, leg_flags=legs, pose_flags=poses,
                             sun_separation_rad=sun_sep, base_joint_angle_rad=base_angle,
@@ -427,9 +390,12 @@ def plan_pass(observation, pass_, hexapod, pointing_settings, plan_settings, rat
     sky = {}
     for name in list(sky_parts[0]):  # term by term, each term's chunks dropped once joined: one copy at a time
         sky[name] = np.concatenate([part.pop(name) for part in sky_parts])[skipped:]
+        release_freed_memory()  # the chunks (~160 kB each) leave holes in the heap that the joined arrays don't fit
     del sky_parts  # the chunks' terms, now in sky (the budget keeps sky's arrays: one copy of the terms)
-    sky.update(hexapod_actuator_rad=error[line.track], hexapod_geometry_rad=geometry_error[line.track])
-    statuses = observation.earth.table.status(sample_mjd[[skipped, -1]])
+    # the geometry term is the tracked window's only: a copy of it, not a view that keeps every sample's
+    sky.update(hexapod_actuator_rad=error[line.track], hexapod_geometry_rad=geometry_error[line.track].copy())
+    geometry_error = None
+    statuses = observation.earth.table.status(sample_mjd)  # at the tracked window's first and last samples
     status = max(statuses, key=lambda st: [Status.MEASURED, Status.PREDICTED, Status.UNKNOWN,
                                            Status.EXTRAPOLATED].index(st))
     source = orbit_source or f"the element set of {pass_.satellite} with the default orbit-uncertainty model"
