@@ -13,6 +13,8 @@ children's bytecode is cached (as an installed package's is) unless ``--cold``: 
     python benchmarks/bench_plan.py --aim --cold    # the same, every run compiling tracker (PYTHONDONTWRITEBYTECODE)
 
 Targets (README): 100 Hz under 2 s, 1 kHz under 10 s and 600 MB, at least 5x faster than the naive way.
+Where a plan's peak memory is: benchmarks/plan_memory.py; that two recordings hold the same messages:
+benchmarks/same_recordings.py.
 """
 
 import argparse
