@@ -37,6 +37,7 @@ def test_freed_chunk_sized_arrays_stay_resident_until_released():
 
 
 @needs_glibc
-def test_one_arena_is_set():
-    assert heap.one_arena() is True
+def test_one_arena_is_set_within_its_block():
+    with heap.one_arena() as done:
+        assert done is True
     assert heap.release_freed_memory() is True

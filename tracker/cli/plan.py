@@ -142,12 +142,17 @@ def make_plan(chosen, progress, interpolate=True):
 
 
 def run(args, out):
+    from tracker.plan.heap import one_arena
+
+    with one_arena():  # the pose pool's and the writer's threads allocate where the plan's trims reach (plan/heap.py)
+        return _run(args, out)
+
+
+def _run(args, out):
     from tracker.cli.render import dumps, plan_text
     from tracker.cli.render_acquisition import with_acquisition
-    from tracker.plan.heap import one_arena
     from tracker.record.writer import write_plan
 
-    one_arena()  # the pose pool's and the writer's threads allocate where the plan's trims reach (plan/heap.py)
     chosen = choose(args, args.out)
     if not args.overwrite:
         keep_other_recordings(args.out, chosen.pass_)

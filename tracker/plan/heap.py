@@ -8,6 +8,7 @@ their own (up to 8 per core), which the main thread never reuses. Both calls do 
 Measured with ``benchmarks/bench_plan.py --rates 1000`` (peak RSS, whole process): see ``benchmarks/results.md``.
 """
 
+import contextlib
 import ctypes
 import functools
 
@@ -38,10 +39,18 @@ def release_freed_memory():
     return True
 
 
+@contextlib.contextmanager
 def one_arena():
-    """Have every thread started from now on allocate in the main arena (``mallopt(M_ARENA_MAX, 1)``), where
+    """Within the block, have every thread started allocate in the main arena (``mallopt(M_ARENA_MAX, 1)``), where
     :func:`release_freed_memory` and the main thread's own allocations reuse what the pose pool and the
-    writer's thread free. At 1 kHz: ~20-30 MB less peak RSS for the same CPU (numpy allocates per array, not
-    per element, so the threads hardly contend for the arena's lock). Return True when it was set."""
+    writer's thread free; glibc's default (0: as many as its rule for the cores) again after it, for the
+    threads started later in the process (a test run that plans in-process, then tracks). At 1 kHz: ~20-30 MB
+    less peak RSS for the same CPU (numpy allocates per array, not per element, so the threads hardly
+    contend for the arena's lock). Yields True when it was set."""
     libc = _libc()
-    return libc is not None and libc[1](M_ARENA_MAX, 1) == 1
+    done = libc is not None and libc[1](M_ARENA_MAX, 1) == 1
+    try:
+        yield done
+    finally:
+        if done:
+            libc[1](M_ARENA_MAX, 0)
