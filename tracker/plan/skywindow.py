@@ -1,14 +1,10 @@
 """The tracked window's sky side, chunk by chunk: line of sight, pointing, the budget's sky terms, platform angles.
 
 The platform angles of a chunk continue the previous chunk's alpha (its last value is the next one's
-reference), so they are taken in order on the calling thread. What comes before them in a chunk does not
-depend on the other chunks: with interpolation (numpy on the coarse Skyfield run, which releases the GIL
-in its array work) two threads compute it ahead, the chunks' results the same arrays as one thread's.
-At 1 kHz this is ~2.5 s of CPU with nothing else to run beside it (``benchmarks/bench_plan.py``).
+reference), so the chunks are taken in order. Computing the chunks' sky ahead on two threads was measured and
+not kept: at 1 kHz 1.03x the wall and 1.02x the CPU of one thread, at 100 Hz 1.01x and 0.97x (farm-bench,
+alternately, 3 and 9 pairs): the chunks' many small numpy calls hold the GIL.
 """
-
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -16,8 +12,6 @@ from tracker.hexapod.attitude import angles_for_boresight, angles_from_direction
 from tracker.plan.budget import sky_terms
 from tracker.sky.orbit import interpolate_line_of_sight, sample_line_of_sight
 from tracker.sky.pointing import pointing
-
-AHEAD_CHUNKS = 2  # chunks computed ahead of the platform angles at most (their arrays wait in memory)
 
 
 def platform_angles(pointing_, station, reference_alpha_rad=None, hexapod=None):
@@ -41,7 +35,7 @@ def tracked_sky(observation, origin, coarse, offsets, sample_mjd, hexapod, point
 
     ``offsets`` ``(N,)`` s from ``origin``; ``sample_mjd`` their UTC MJDs; ``coarse`` the coarse line of sight
     to interpolate (:func:`~tracker.sky.orbit.interpolate_line_of_sight`), or None for Skyfield at every
-    sample (the reference route, on this thread only). ``progress(fraction)`` goes from 0 to 0.3.
+    sample (the reference route). ``progress(fraction)`` goes from 0 to 0.3.
     """
     station = observation.station
     n = len(offsets)
@@ -66,17 +60,6 @@ def tracked_sky(observation, origin, coarse, offsets, sample_mjd, hexapod, point
         if progress:
             progress(0.3 * part.stop / n)
 
-    if coarse is None or len(parts) == 1:
-        for part in parts:
-            take(part, *sky(part))
-        return alpha, beta, sun, sky_parts
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        jobs = deque()
-        for part in parts:
-            jobs.append((part, pool.submit(sky, part)))
-            if len(jobs) > AHEAD_CHUNKS:
-                done, job = jobs.popleft()
-                take(done, *job.result())
-        for done, job in jobs:
-            take(done, *job.result())
+    for part in parts:
+        take(part, *sky(part))
     return alpha, beta, sun, sky_parts
