@@ -18,8 +18,9 @@ from tracker.record.channels import plan_channels
 from tracker.text import escape, metadata_text
 
 BLOCK_SAMPLES = 3000  # trajectory samples per block (one chunk each, ~3.5 MB before compression)
-# The heap memory the blocks' temporaries leave free is given back every TRIM_BLOCKS blocks: at 1 kHz the writing
-# otherwise holds ~20 MB more (benchmarks/bench_plan.py --rates 1000); every block costs ~2 s of page faults.
+# The heap memory the blocks' temporaries leave free is given back every TRIM_BLOCKS blocks (tracker.plan.heap): at
+# 1 kHz the peak is 554-567 MB against 569-574 without, for ~0.3 s of system CPU (two runs each); every block
+# cost ~2 s of page faults (before the threads shared one arena).
 TRIM_BLOCKS = 8
 # zstd level of the fast path by encoding. On the fixed-layout JSON rows level 1 is both smaller and faster
 # than 2 (the bench pass at 100 Hz: 18.5 vs 20.4 MB of chunks, 0.33 vs 0.55 s CPU; the shipped pass 2.43 vs
