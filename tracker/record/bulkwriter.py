@@ -23,7 +23,6 @@ mcap's own ``Writer`` and reader. MCAP format: https://mcap.dev/spec.
 
 from collections import defaultdict, deque
 import struct
-import zlib
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -42,6 +41,8 @@ from mcap.records import (
     SummaryOffset,
 )
 import numpy as np
+
+from tracker.record.mcaprecords import crc32  # ISA-L's where it is installed: 3.4x zlib's here
 
 MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_HEADER = np.dtype([("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
@@ -83,7 +84,7 @@ class BulkWriter:
         self._scratch = np.empty(0, dtype=np.uint8)
 
     def _write(self, data):
-        self._crc = zlib.crc32(data, self._crc)
+        self._crc = crc32(data, self._crc)
         self._stream.write(data)
         self._position += len(data)
 
@@ -217,7 +218,7 @@ class BulkWriter:
         compression = b"zstd"
         length = 8 + 8 + 8 + 4 + 4 + len(compression) + 8 + len(compressed)
         chunk_start = self._position
-        self._write(_CHUNK_HEADER.pack(int(Opcode.CHUNK), length, low, high, len(data), zlib.crc32(data))
+        self._write(_CHUNK_HEADER.pack(int(Opcode.CHUNK), length, low, high, len(data), crc32(data))
                     + struct.pack("<I", len(compression)) + compression + struct.pack("<Q", len(compressed)))
         self._write(compressed)
         index_start = self._position
@@ -269,8 +270,8 @@ class BulkWriter:
             offset.write(summary)
         data = summary.end()
         # the summary CRC: from the summary's start through the footer's summary_offset_start field
-        crc = zlib.crc32(data)
-        crc = zlib.crc32(struct.pack("<BQQQ", int(Opcode.FOOTER), 20, summary_start, summary_offset_start), crc)
+        crc = crc32(data)
+        crc = crc32(struct.pack("<BQQQ", int(Opcode.FOOTER), 20, summary_start, summary_offset_start), crc)
         self._write(data)
         Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(
             self._builder)
