@@ -74,6 +74,30 @@ def test_hermite_is_exact_for_cubics_and_derivatives_fourth_order():
     assert np.allclose(d[2:-2], derivative[2:-2], atol=1e-10)  # 4th order is exact for cubics
 
 
+def test_hermite_many_is_each_pairs_own_hermite_to_the_bit(rng):
+    """Several pairs at once (the line of sight's seven) give each pair's interpolant bit for bit, whatever their
+    shapes, at non-uniform knots, at the knots themselves and at both ends; a cubic in every column is exact."""
+    from tracker.linalg import hermite_many
+
+    knots = np.cumsum(rng.uniform(0.5, 1.5, 40))
+    t = np.concatenate([rng.uniform(knots[0], knots[-1], 500), knots, [knots[0], knots[-1]]])
+    pairs = [(rng.normal(size=(40,) + shape), rng.normal(size=(40,) + shape)) for shape in ((3,), (), (2, 3), (1,))]
+    got = hermite_many(knots, pairs, t)
+    for (values, derivatives), one in zip(pairs, got):
+        alone = hermite(knots, values, derivatives, t)
+        assert one.shape == alone.shape == (len(t),) + values.shape[1:] and one.tobytes() == alone.tobytes()
+        s = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, 38)  # and against the formula written out
+        u = ((t - knots[s]) / (knots[s + 1] - knots[s])).reshape((-1,) + (1,) * (values.ndim - 1))
+        h = (knots[s + 1] - knots[s]).reshape(u.shape)
+        expected = ((2 * u**3 - 3 * u**2 + 1) * values[s] + (u**3 - 2 * u**2 + u) * h * derivatives[s]
+                    + (-2 * u**3 + 3 * u**2) * values[s + 1] + (u**3 - u**2) * h * derivatives[s + 1])
+        assert np.allclose(one, expected, rtol=1e-12, atol=1e-12)
+    cubic = np.stack([knots**3 - 2 * knots, 0.5 * knots**2 + knots, -knots**3], axis=1)
+    slope = np.stack([3 * knots**2 - 2, knots + 1, -3 * knots**2], axis=1)
+    exact = np.stack([t**3 - 2 * t, 0.5 * t**2 + t, -t**3], axis=1)
+    assert np.allclose(hermite_many(knots, [(cubic, slope)], t)[0], exact, rtol=1e-12, atol=1e-9)
+
+
 def test_geometric_direction_matches_skyfield_altaz(world, pass_window):
     from skyfield.api import wgs84
 

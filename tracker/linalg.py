@@ -161,16 +161,35 @@ def hermite(knots_s, values, derivatives, t_s):
 
     Uniform or not; ``t_s`` must lie within the knots.
     """
+    return hermite_many(knots_s, [(values, derivatives)], t_s)[0]
+
+
+def hermite_many(knots_s, pairs, t_s):
+    """Return the cubic Hermite interpolants ``[(N, ...)]`` of several ``(values, derivatives)`` pairs (each
+    ``(K, ...)``) at the same ``t_s`` ``(N,)``: the knots searched and the basis evaluated once, the pairs'
+    columns gathered together. Each is the same bits as its own :func:`hermite` (the same operations, in the
+    same order, on each element)."""
     knots_s = np.asarray(knots_s, dtype=float)
     t_s = np.asarray(t_s, dtype=float)
     i = np.clip(np.searchsorted(knots_s, t_s, side="right") - 1, 0, len(knots_s) - 2)
     h = knots_s[i + 1] - knots_s[i]
-    s = (t_s - knots_s[i]) / h
-    shape = (-1,) + (1,) * (np.ndim(values) - 1)
-    s, h = s.reshape(shape), h.reshape(shape)
+    s = ((t_s - knots_s[i]) / h)[:, None]
+    h = h[:, None]
     s2, s3 = s * s, s * s * s
-    return ((2 * s3 - 3 * s2 + 1) * values[i] + (s3 - 2 * s2 + s) * h * derivatives[i]
-            + (-2 * s3 + 3 * s2) * values[i + 1] + (s3 - s2) * h * derivatives[i + 1])
+    shapes = [np.shape(values)[1:] for values, _ in pairs]
+    columns = [int(np.prod(shape)) for shape in shapes]
+    values = np.concatenate([np.asarray(v, dtype=float).reshape(len(knots_s), -1) for v, _ in pairs], axis=1)
+    derivatives = np.concatenate([np.asarray(d, dtype=float).reshape(len(knots_s), -1) for _, d in pairs], axis=1)
+    # a0 v_i + b0 d_i + a1 v_i+1 + b1 d_i+1, summed left to right in place on the gathered rows
+    out = np.take(values, i, axis=0)
+    out *= 2 * s3 - 3 * s2 + 1
+    for weight, rows in (((s3 - 2 * s2 + s) * h, np.take(derivatives, i, axis=0)),
+                         (-2 * s3 + 3 * s2, np.take(values, i + 1, axis=0)),
+                         ((s3 - s2) * h, np.take(derivatives, i + 1, axis=0))):
+        rows *= weight
+        out += rows
+    ends = np.cumsum(columns)[:-1]
+    return [part.reshape((len(t_s),) + shape) for part, shape in zip(np.split(out, ends, axis=1), shapes)]
 
 
 def mount_rotation(yaw_rad, tilt_rad, tilt_azimuth_rad):

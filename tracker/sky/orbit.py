@@ -19,7 +19,7 @@ import numpy as np
 
 from tracker.constants import C_M_PER_S
 from tracker.exceptions import ElementsError, PassError
-from tracker.linalg import hermite, knot_derivatives
+from tracker.linalg import hermite_many, knot_derivatives
 from tracker.sky.station import itrs_from_geodetic_m
 
 EARTH_ANGULAR_VELOCITY_RAD_S = 7.2921150e-5  # IERS nominal mean angular velocity (Skyfield's ANGVEL)
@@ -286,29 +286,28 @@ def interpolate_line_of_sight(coarse, offset_s):
     knots = coarse.offset_s
     step = knots[1] - knots[0]
     t = np.asarray(offset_s, dtype=float)
-    rho = hermite(knots, coarse.position_enu_m, coarse.velocity_enu_m_s, t)
-    rho_v = hermite(knots, coarse.velocity_enu_m_s, knot_derivatives(step, coarse.velocity_enu_m_s), t)
     los = coarse.position_enu_m / np.linalg.norm(coarse.position_enu_m, axis=1)[:, None]
+    smooth = [coarse.velocity_enu_m_s, coarse.receive_enu - los, coarse.transmit_enu - los, coarse.sun_enu,
+              coarse.relative_velocity_m_s, coarse.satellite_itrs_m]  # by their knots' differences
+    rho, rho_v, receive_off, transmit_off, sun, relative_v, satellite_itrs = hermite_many(
+        knots, [(coarse.position_enu_m, coarse.velocity_enu_m_s)]
+        + [(values, knot_derivatives(step, values)) for values in smooth], t)
     los_fine = rho / np.linalg.norm(rho, axis=1)[:, None]
 
-    def smooth(values):
-        return hermite(knots, values, knot_derivatives(step, values), t)
-
-    def direction(unit_vectors):
-        v = los_fine + smooth(unit_vectors - los)
+    def direction(offset_from_los):
+        v = los_fine + offset_from_los
         return v / np.linalg.norm(v, axis=1)[:, None]
 
-    sun = smooth(coarse.sun_enu)
     return LineOfSight(
         offset_s=t,
         position_enu_m=rho,
         velocity_enu_m_s=rho_v,
-        relative_velocity_m_s=smooth(coarse.relative_velocity_m_s),
-        receive_enu=direction(coarse.receive_enu),
-        transmit_enu=direction(coarse.transmit_enu),
+        relative_velocity_m_s=relative_v,
+        receive_enu=direction(receive_off),
+        transmit_enu=direction(transmit_off),
         sun_enu=sun / np.linalg.norm(sun, axis=1)[:, None],
         shadow_margin_m=np.interp(t, knots, coarse.shadow_margin_m),
-        satellite_itrs_m=smooth(coarse.satellite_itrs_m),
+        satellite_itrs_m=satellite_itrs,
     )
 
 
