@@ -178,8 +178,11 @@ def hermite_many(knots_s, pairs, t_s):
     s2, s3 = s * s, s * s * s
     shapes = [np.shape(values)[1:] for values, _ in pairs]
     columns = [int(np.prod(shape)) for shape in shapes]
-    values = np.concatenate([np.asarray(v, dtype=float).reshape(len(knots_s), -1) for v, _ in pairs], axis=1)
-    derivatives = np.concatenate([np.asarray(d, dtype=float).reshape(len(knots_s), -1) for _, d in pairs], axis=1)
+    def joined(arrays):  # (K, columns): one pair's own array as it is (no copy), several side by side
+        flat = [np.asarray(a, dtype=float).reshape(len(knots_s), -1) for a in arrays]
+        return flat[0] if len(flat) == 1 else np.concatenate(flat, axis=1)
+
+    values, derivatives = joined([v for v, _ in pairs]), joined([d for _, d in pairs])
     # a0 v_i + b0 d_i + a1 v_i+1 + b1 d_i+1, summed left to right in place on the gathered rows
     out = np.take(values, i, axis=0)
     out *= 2 * s3 - 3 * s2 + 1
